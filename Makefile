@@ -1,0 +1,68 @@
+# Quick start (see README.md):  make demo   |   make test
+# Both create a virtual environment in .venv, install the project into it, then run.
+
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+# PyTorch: a CPU-only machine should not download a multi-GB CUDA build. If a local
+# torch 2.13.0 wheel is on pip's find-links (as on the project's CI machines) it is used;
+# otherwise, without an NVIDIA driver, the CPU wheel index of PyTorch is used; with one,
+# the default (CUDA) build from PyPI. Override with e.g. `make test TORCH_SPEC=torch==2.5.1`.
+TORCH_LOCAL := $(shell ls /opt/wheels/torch-2.13.0+cpu-* 2>/dev/null | head -n 1)
+HAVE_NVIDIA := $(shell command -v nvidia-smi 2>/dev/null)
+ifneq ($(TORCH_LOCAL),)
+TORCH_SPEC ?= torch==2.13.0
+TORCH_INDEX ?=
+else ifeq ($(HAVE_NVIDIA),)
+TORCH_SPEC ?= torch
+TORCH_INDEX ?= --index-url https://download.pytorch.org/whl/cpu
+else
+TORCH_SPEC ?= torch
+TORCH_INDEX ?=
+endif
+
+export MPLBACKEND ?= Agg
+
+.PHONY: demo test lint format bench clean venv venv-dev
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.torch: | $(BIN)/python
+	$(BIN)/pip install --quiet $(TORCH_INDEX) "$(TORCH_SPEC)"
+	touch $@
+
+$(VENV)/.installed: pyproject.toml $(VENV)/.torch
+	$(BIN)/pip install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-dev: pyproject.toml $(VENV)/.torch
+	$(BIN)/pip install --quiet -e ".[dev]"
+	touch $@ $(VENV)/.installed
+
+venv: $(VENV)/.installed
+venv-dev: $(VENV)/.installed-dev
+
+demo: $(VENV)/.installed
+	$(BIN)/maup-mj demo
+
+test: $(VENV)/.installed-dev
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest
+
+lint: $(VENV)/.installed-dev
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(VENV)/.installed-dev
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: $(VENV)/.installed
+	$(BIN)/maup-mj bench all
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

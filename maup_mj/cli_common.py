@@ -1,0 +1,92 @@
+"""Command-line options shared by every ``maup-mj`` subcommand that builds a scenario."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from maup_mj.params import MAUPConfig, ScenarioParams, power_params
+
+_DEFAULTS = ScenarioParams()
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser, *, slots: int | None = None) -> None:
+    """Add the scenario options (--uavs, --speed, --slots, ...) to ``parser``."""
+    group = parser.add_argument_group("scenario")
+    group.add_argument(
+        "--uavs", type=int, default=_DEFAULTS.n_uavs, help="number of UAVs M (default %(default)s)"
+    )
+    group.add_argument(
+        "--speed",
+        type=float,
+        default=_DEFAULTS.speed_mps,
+        help="flight speed V in m/s (default %(default)s)",
+    )
+    group.add_argument(
+        "--slots",
+        type=int,
+        default=slots or _DEFAULTS.n_slots,
+        help="slots per episode T (default %(default)s)",
+    )
+    group.add_argument(
+        "--slot-seconds",
+        type=float,
+        default=_DEFAULTS.slot_s,
+        help="slot duration tau in s (default %(default)s)",
+    )
+    group.add_argument(
+        "--area",
+        type=float,
+        default=_DEFAULTS.area_side_m,
+        help="side S of the square area in m (default %(default)s)",
+    )
+    group.add_argument(
+        "--max-distance",
+        type=float,
+        default=_DEFAULTS.max_distance_m,
+        help="maximum distance per slot d_max in m (default %(default)s)",
+    )
+    group.add_argument(
+        "--altitude",
+        type=float,
+        default=_DEFAULTS.altitude_m,
+        help="flight altitude H in m (default %(default)s)",
+    )
+    group.add_argument(
+        "--boundary",
+        choices=["terminate", "hover"],
+        default=None,
+        help="leaving the area: 'terminate' (penalty P1, the UAV's episode ends; paper's training rule) or "
+        "'hover' (the move is replaced by hovering; paper's Random rule). Default: hover for the random "
+        "policy, terminate otherwise",
+    )
+    group.add_argument(
+        "--params",
+        choices=["paper", "zeng"],
+        default="paper",
+        help="power parameter set: 'paper' (Table I, P0 = 158.76 W) or 'zeng' (P0 = 79.86 W)",
+    )
+
+
+def config_from_args(args: argparse.Namespace, *, policy: str | None = None) -> MAUPConfig:
+    """Build a validated :class:`MAUPConfig` from the scenario options."""
+    boundary = args.boundary or ("hover" if policy == "random" else "terminate")
+    scenario = ScenarioParams(
+        area_side_m=args.area,
+        n_uavs=args.uavs,
+        altitude_m=args.altitude,
+        n_slots=args.slots,
+        slot_s=args.slot_seconds,
+        max_distance_m=args.max_distance,
+        speed_mps=args.speed,
+        boundary=boundary,
+    )
+    return MAUPConfig(scenario=scenario, power=power_params(args.params))
+
+
+def print_json(obj: Any) -> None:
+    """Print one JSON object on stdout."""
+    json.dump(obj, sys.stdout, indent=2, sort_keys=False)
+    sys.stdout.write("\n")

@@ -1,0 +1,123 @@
+"""Deterministic policy evaluation on either backend, summarised as one JSON-ready dict."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from maup_mj.baselines import Policy
+from maup_mj.energy import slot_energy_j
+from maup_mj.params import MAUPConfig
+from maup_mj.task import BatchedMAUPEnv, Monitor
+
+MAX_WORLDS = {"kinematic": 256, "mujoco": 8}
+"""Episodes evaluated side by side (as parallel worlds) per batch, by backend."""
+
+
+def evaluate(
+    policy: Policy,
+    config: MAUPConfig,
+    backend: str = "kinematic",
+    episodes: int = 1,
+    seed: int = 0,
+    *,
+    n_worlds: int | None = None,
+    backend_kwargs: dict[str, Any] | None = None,
+    monitor: Monitor | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run ``episodes`` episodes of ``policy`` and summarise energy against the lower bound.
+
+    Episodes run as parallel worlds in batches of ``n_worlds`` (default: all episodes, at
+    most :data:`MAX_WORLDS` for the backend); batch k is reset with seed ``seed + k`` and the
+    policy is reset with the same seed, so the result is a function of the arguments.
+
+    Returns:
+        A dict with ``energy_j`` (all UAVs, mean over episodes) [J], ``energy_std_j``,
+        ``bound_j`` (lower bound for the same setting, all UAVs) [J], ``ratio``,
+        ``kinematic_energy_j`` (eq. 5 applied to the distances actually commanded) [J],
+        ``episodes``, ``out_of_area`` (count over all episodes), ``slots_flown`` (mean per
+        UAV), energy terms, monitoring metrics when a monitor is given, and ``settings``.
+    """
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r} must be an integer >= 1")
+    batch = n_worlds or min(episodes, MAX_WORLDS.get(backend, 8))
+    scenario = config.scenario
+    energies: list[np.ndarray] = []
+    kinematic: list[np.ndarray] = []
+    totals: dict[str, float] = {}
+    monitor_sums: dict[str, float] = {}
+    monitor_count = 0
+    out_of_area = 0
+    slots_flown = 0.0
+    remaining = episodes
+    bar = tqdm(
+        total=episodes * scenario.n_slots,
+        desc=f"eval {policy.name}",
+        unit="slot",
+        disable=not progress,
+    )
+    env = None
+    for batch_index in range((episodes + batch - 1) // batch):
+        worlds = min(batch, remaining)
+        remaining -= worlds
+        if env is None or env.n_worlds != worlds:
+            if env is not None:
+                env.close()
+            env = BatchedMAUPEnv(config, worlds, backend, backend_kwargs, monitor)
+        observations, _ = env.reset(seed=seed + batch_index)
+        policy.reset(seed + batch_index)
+        energy = np.zeros(worlds)
+        predicted = np.zeros(worlds)
+        while not env.done:
+            observations, _, _, _, _, info = env.step(policy(observations, env))
+            active = info["was_active"]
+            energy += info["energy_j"].sum(axis=1)
+            flight, hover = slot_energy_j(
+                info["distance_m"], scenario.speed_mps, scenario.slot_s, config.power
+            )
+            predicted += np.where(active, flight + hover, 0.0).sum(axis=1)
+            out_of_area += int(info["out_of_area"].sum())
+            slots_flown += float(active.sum())
+            for key, value in info.items():
+                if key.startswith("energy_") and key != "energy_j" and key.endswith("_j"):
+                    totals[key] = totals.get(key, 0.0) + float(np.sum(value))
+            for key in ("vehicles_seen", "road_coverage"):
+                if key in info:
+                    monitor_sums[key] = monitor_sums.get(key, 0.0) + float(np.mean(info[key]))
+            monitor_count += 1
+            bar.update(worlds)
+        energies.append(energy)
+        kinematic.append(predicted)
+    bar.close()
+    if env is not None:
+        env.close()
+    all_energy = np.concatenate(energies)
+    bound = env.lower_bound_j() if env is not None else float("nan")
+    result: dict[str, Any] = {
+        "policy": policy.name,
+        "backend": backend,
+        "energy_j": float(all_energy.mean()),
+        "energy_std_j": float(all_energy.std()),
+        "bound_j": float(bound),
+        "ratio": float(all_energy.mean() / bound),
+        "kinematic_energy_j": float(np.concatenate(kinematic).mean()),
+        "episodes": episodes,
+        "out_of_area": out_of_area,
+        "slots_flown": slots_flown / (episodes * scenario.n_uavs),
+        "energy_terms_j": {k: v / episodes for k, v in sorted(totals.items())},
+        "per_episode_energy_j": [float(e) for e in all_energy],
+        "seed": seed,
+        "settings": {
+            "scenario": asdict(scenario),
+            "power_set": config.power.name,
+            "power": asdict(config.power),
+            "comm": asdict(config.comm),
+        },
+    }
+    for key, value in monitor_sums.items():
+        result[key] = value / max(monitor_count, 1)
+    return result

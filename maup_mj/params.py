@@ -1,0 +1,289 @@
+"""Physical and scenario parameters: the one source of truth (SI units throughout).
+
+Everything the energy models, the environments and the physics stack need that is *not* a
+property of the MuJoCo vehicle model lives here, in frozen, validated dataclasses. Vehicle
+properties (mass, inertia, rotor geometry, thrust limits, motor lag) live in
+``assets/quadrotor.xml`` and are read from the compiled model by
+:mod:`maup_mj.vehicle`; tests check that both sources agree.
+
+Two named power-parameter sets are shipped (see DESIGN.md section 1):
+
+* ``"paper"`` -- Table I of the MAUP paper as published (P0 = 158.76 W). Default; use it to
+  reproduce the paper's figures.
+* ``"zeng"`` -- P0 recomputed with the rotor disc area included (79.86 W), consistent with the
+  rotor geometry of Zeng, Xu & Zhang (2019), the source of eq. 4.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Literal
+
+STANDARD_GRAVITY = 9.80665
+"""m/s^2. Used only to derive the nominal vehicle mass from the 20 N weight of Table I;
+simulations take gravity from the compiled MuJoCo model."""
+
+BoundaryRule = Literal["terminate", "hover"]
+PowerSetName = Literal["paper", "zeng"]
+
+
+def _check_range(
+    owner: str,
+    name: str,
+    value: float,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+) -> None:
+    """Raise ValueError naming ``owner.name``, its value and the valid range."""
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"{owner}.{name} must be a finite number, got {value!r}")
+    bad_low = low is not None and (value <= low if low_open else value < low)
+    bad_high = high is not None and value > high
+    if bad_low or bad_high:
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        bracket = "(" if low_open else "["
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is outside the valid range {bracket}{lo}, {hi}]"
+        )
+
+
+@dataclass(frozen=True)
+class PowerParams:
+    """Rotary-wing propulsion power parameters of eq. 4 (Table I of the paper).
+
+    Attributes:
+        name: Name of the parameter set ("paper", "zeng" or a custom label).
+        blade_profile_power_w: P0, blade profile power in hover [W].
+        induced_power_w: Pi, induced power in hover [W].
+        mean_induced_velocity_mps: v0, mean rotor induced velocity in hover [m/s].
+        fuselage_drag_ratio: d0, fuselage drag ratio [-].
+        rotor_solidity: s, rotor solidity [-].
+        air_density_kgpm3: rho, air density [kg/m^3].
+        rotor_disc_area_m2: A, total rotor disc area of all rotors [m^2].
+        tip_speed_mps: U_tip, rotor blade tip speed in hover [m/s].
+        induced_power_factor: kappa = 1 + k, incremental correction factor to induced power
+            [-]; 1.1 makes the per-rotor model reproduce Pi in hover.
+        weight_n: Vehicle weight W the set was derived for [N] (Table I implies 20 N).
+    """
+
+    name: str = "paper"
+    blade_profile_power_w: float = 158.76
+    induced_power_w: float = 88.63
+    mean_induced_velocity_mps: float = 4.03
+    fuselage_drag_ratio: float = 0.6
+    rotor_solidity: float = 0.05
+    air_density_kgpm3: float = 1.225
+    rotor_disc_area_m2: float = 0.503
+    tip_speed_mps: float = 120.0
+    induced_power_factor: float = 1.1
+    weight_n: float = 20.0
+
+    def __post_init__(self) -> None:
+        owner = "PowerParams"
+        for name in (
+            "blade_profile_power_w",
+            "induced_power_w",
+            "mean_induced_velocity_mps",
+            "air_density_kgpm3",
+            "rotor_disc_area_m2",
+            "tip_speed_mps",
+            "weight_n",
+        ):
+            _check_range(owner, name, getattr(self, name), 0.0, None, low_open=True)
+        _check_range(owner, "fuselage_drag_ratio", self.fuselage_drag_ratio, 0.0, None)
+        _check_range(owner, "rotor_solidity", self.rotor_solidity, 0.0, 1.0, low_open=True)
+        _check_range(owner, "induced_power_factor", self.induced_power_factor, 1.0, 2.0)
+
+    @property
+    def hover_power_w(self) -> float:
+        """P(0) = P0 + Pi [W]."""
+        return self.blade_profile_power_w + self.induced_power_w
+
+    @property
+    def flat_plate_area_m2(self) -> float:
+        """Fuselage equivalent flat-plate area S_FP = d0 s A [m^2]."""
+        return self.fuselage_drag_ratio * self.rotor_solidity * self.rotor_disc_area_m2
+
+    @property
+    def vehicle_mass_kg(self) -> float:
+        """Nominal vehicle mass W / g0 [kg]."""
+        return self.weight_n / STANDARD_GRAVITY
+
+
+PAPER_POWER = PowerParams()
+ZENG_POWER = PowerParams(name="zeng", blade_profile_power_w=79.86)
+POWER_SETS: dict[str, PowerParams] = {"paper": PAPER_POWER, "zeng": ZENG_POWER}
+
+
+def power_params(name: str) -> PowerParams:
+    """Return a named power-parameter set ("paper" or "zeng").
+
+    Raises:
+        ValueError: if ``name`` is not a known set.
+    """
+    try:
+        return POWER_SETS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown power parameter set {name!r}; expected one of {sorted(POWER_SETS)}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class CommParams:
+    """Line-of-sight air-to-ground link of eqs. 1-3. The paper gives no values; these are
+    documented defaults typical of a 2.4 GHz telemetry/video link.
+
+    Attributes:
+        carrier_frequency_hz: Carrier frequency f [Hz]; wavelength lambda = c / f.
+        tx_power_w: UAV transmit power P_t [W].
+        antenna_gain: Combined transmit/receive antenna gain G [-] (linear).
+        bandwidth_hz: Channel bandwidth b [Hz].
+        noise_power_dbm: Receiver noise power [dBm].
+    """
+
+    carrier_frequency_hz: float = 2.4e9
+    tx_power_w: float = 0.1
+    antenna_gain: float = 1.0
+    bandwidth_hz: float = 1.0e6
+    noise_power_dbm: float = -100.0
+
+    def __post_init__(self) -> None:
+        owner = "CommParams"
+        for name in ("carrier_frequency_hz", "tx_power_w", "antenna_gain", "bandwidth_hz"):
+            _check_range(owner, name, getattr(self, name), 0.0, None, low_open=True)
+        _check_range(owner, "noise_power_dbm", self.noise_power_dbm, -250.0, 100.0)
+
+    @property
+    def wavelength_m(self) -> float:
+        """Carrier wavelength lambda = c / f [m]."""
+        return 299_792_458.0 / self.carrier_frequency_hz
+
+    @property
+    def noise_power_w(self) -> float:
+        """Receiver noise power [W]."""
+        return 10.0 ** (self.noise_power_dbm / 10.0) * 1e-3
+
+
+@dataclass(frozen=True)
+class ScenarioParams:
+    """The monitoring scenario of the paper (Sec. III and V).
+
+    Attributes:
+        area_side_m: Side S of the square monitored area [m]; the area is [0, S] x [0, S].
+        n_uavs: Number of UAVs M [-].
+        altitude_m: Fixed flight altitude H [m].
+        n_slots: Episode length T in slots [-].
+        slot_s: Slot duration tau [s].
+        max_distance_m: Maximum flight distance per slot d_max [m].
+        speed_mps: Flight speed V [m/s].
+        base_station_xy_m: Ground base-station position [m]; ``None`` puts it at the area
+            centre.
+        out_of_area_penalty: P1 of eq. 13, reward for leaving the area (negative, in the
+            scaled reward units of :class:`RewardParams`).
+        boundary: "terminate" (the paper's training rule: penalty P1 and that UAV's episode
+            ends) or "hover" (the paper's Random-baseline rule: a move that would leave the
+            area is replaced by hovering).
+        start_margin_m: Initial positions are drawn uniformly in
+            [margin, S - margin]^2 [m].
+    """
+
+    area_side_m: float = 400.0
+    n_uavs: int = 2
+    altitude_m: float = 50.0
+    n_slots: int = 200
+    slot_s: float = 4.0
+    max_distance_m: float = 40.0
+    speed_mps: float = 20.0
+    base_station_xy_m: tuple[float, float] | None = None
+    out_of_area_penalty: float = -10.0
+    boundary: BoundaryRule = "terminate"
+    start_margin_m: float = 40.0
+
+    def __post_init__(self) -> None:
+        owner = "ScenarioParams"
+        _check_range(owner, "area_side_m", self.area_side_m, 0.0, None, low_open=True)
+        if not isinstance(self.n_uavs, int) or isinstance(self.n_uavs, bool) or self.n_uavs < 1:
+            raise ValueError(f"{owner}.n_uavs = {self.n_uavs!r} must be an integer >= 1")
+        if not isinstance(self.n_slots, int) or isinstance(self.n_slots, bool) or self.n_slots < 1:
+            raise ValueError(f"{owner}.n_slots = {self.n_slots!r} must be an integer >= 1")
+        _check_range(owner, "altitude_m", self.altitude_m, 0.0, None, low_open=True)
+        _check_range(owner, "slot_s", self.slot_s, 0.0, None, low_open=True)
+        _check_range(owner, "max_distance_m", self.max_distance_m, 0.0, self.area_side_m)
+        _check_range(owner, "speed_mps", self.speed_mps, 0.0, 100.0, low_open=True)
+        _check_range(owner, "out_of_area_penalty", self.out_of_area_penalty, None, 0.0)
+        _check_range(owner, "start_margin_m", self.start_margin_m, 0.0, self.area_side_m / 2)
+        if self.boundary not in ("terminate", "hover"):
+            raise ValueError(
+                f"{owner}.boundary = {self.boundary!r}; expected 'terminate' or 'hover'"
+            )
+        if self.base_station_xy_m is not None:
+            if len(self.base_station_xy_m) != 2:
+                raise ValueError(
+                    f"{owner}.base_station_xy_m = {self.base_station_xy_m!r} must be (x, y) in m"
+                )
+            for coordinate in self.base_station_xy_m:
+                _check_range(owner, "base_station_xy_m", float(coordinate), 0.0, self.area_side_m)
+
+    @property
+    def base_station(self) -> tuple[float, float]:
+        """Base-station ground position (x, y) [m]."""
+        if self.base_station_xy_m is None:
+            return (self.area_side_m / 2.0, self.area_side_m / 2.0)
+        return (float(self.base_station_xy_m[0]), float(self.base_station_xy_m[1]))
+
+    @property
+    def episode_s(self) -> float:
+        """Episode duration T tau [s]."""
+        return self.n_slots * self.slot_s
+
+
+@dataclass(frozen=True)
+class RewardParams:
+    """Scaling of eq. 13's reward r = 1 / E_j(t).
+
+    The scaled energy reward is ``reference_energy_j / E_j(t)``: a positive constant times
+    1/E, so the ordering of rewards is exactly the paper's, while a hovering UAV earns 1.0
+    per slot. ``reference_energy_j = None`` uses the hover slot energy P(0) tau of the
+    scenario; ``1.0`` gives the paper's unscaled 1/E.
+
+    Attributes:
+        reference_energy_j: Energy that maps to a reward of 1.0 [J], or None (hover slot).
+    """
+
+    reference_energy_j: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.reference_energy_j is not None:
+            _check_range(
+                "RewardParams",
+                "reference_energy_j",
+                self.reference_energy_j,
+                0.0,
+                None,
+                low_open=True,
+            )
+
+
+@dataclass(frozen=True)
+class MAUPConfig:
+    """Everything that defines one MAUP problem instance."""
+
+    scenario: ScenarioParams = field(default_factory=ScenarioParams)
+    power: PowerParams = PAPER_POWER
+    comm: CommParams = field(default_factory=CommParams)
+    reward: RewardParams = field(default_factory=RewardParams)
+
+    def with_scenario(self, **changes: object) -> MAUPConfig:
+        """Return a copy with scenario fields replaced (validated)."""
+        valid = {f.name for f in fields(ScenarioParams)}
+        unknown = sorted(set(changes) - valid)
+        if unknown:
+            raise ValueError(
+                f"unknown scenario field(s) {unknown}; expected some of {sorted(valid)}"
+            )
+        return replace(self, scenario=replace(self.scenario, **changes))

@@ -1,0 +1,359 @@
+"""The MAUP task on B parallel worlds: actions, boundary rules, rewards, observations.
+
+This module owns everything that is the *task* of the paper, independent of how a slot is
+simulated: the backend (:mod:`maup_mj.backend`) moves the UAVs and measures energy, this
+module decides what the agents see and earn. The PettingZoo and Gymnasium classes in
+:mod:`maup_mj.env` and :mod:`maup_mj.gym_env` are thin views of :class:`BatchedMAUPEnv`
+with one world.
+
+Observation of UAV j (float32, ``obs_dim`` = 2M + 1, plus 3 on the MuJoCo backend):
+
+====================  =====  ======================================================
+field                 size   meaning
+====================  =====  ======================================================
+own_position          2      (2 x / S - 1, 2 y / S - 1): the area maps to [-1, 1]^2
+other_positions       2(M-1) the other UAVs' positions, same scaling, in agent order
+time_fraction         1      slots elapsed / T, in [0, 1]
+own_velocity          3      (MuJoCo backend only) velocity / V at the slot end
+====================  =====  ======================================================
+
+Positions are clipped to [-3, 3] (a UAV that left the area is at most d_max <= S outside),
+velocities to [-3, 3]. The global state (``state_dim`` = 3M + 1, plus 3M on MuJoCo) is all
+positions, the active flags, the time fraction and (MuJoCo) all velocities.
+
+Reward of UAV j in slot t (eq. 13): ``out_of_area_penalty`` (P1) if the UAV leaves the
+area, else ``reference_energy / E_j(t)``, a positive multiple of the paper's 1/E so the
+ordering is unchanged; by default the reference is the hover slot energy P(0) tau, so
+hovering earns exactly 1.0. Both terms are in the info (``reward_energy``,
+``reward_boundary``) and sum to the reward.
+
+Distances beyond what the UAV can fly in one slot (V tau, when V tau < d_max) are
+shortened to V tau.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from maup_mj.actions import ACTION_DIM, displacement_m, validate_actions
+from maup_mj.backend import SlotBackend
+from maup_mj.comms import link_distance_m, received_power_w, shannon_rate_bps, sinr
+from maup_mj.energy import energy_lower_bound_j
+from maup_mj.params import MAUPConfig
+
+BACKEND_NAMES = ("kinematic", "mujoco")
+POSITION_OBS_LIMIT = 3.0
+VELOCITY_OBS_LIMIT = 3.0
+
+
+class Monitor(Protocol):
+    """Per-slot monitoring metrics (e.g. vehicles in each camera footprint)."""
+
+    def measure(self, positions_m: np.ndarray, time_s: float) -> dict[str, np.ndarray]:
+        """Metrics for UAV positions (B, M, 3) [m] at simulated time ``time_s`` [s]."""
+        ...
+
+
+def make_backend(
+    name: str, config: MAUPConfig, n_worlds: int, **backend_kwargs: Any
+) -> SlotBackend:
+    """Construct a slot backend by name ("kinematic" or "mujoco").
+
+    Raises:
+        ValueError: for an unknown backend name.
+    """
+    if name == "kinematic":
+        from maup_mj.kinematic import KinematicBackend
+
+        return KinematicBackend(config, n_worlds, **backend_kwargs)
+    if name == "mujoco":
+        from maup_mj.mujoco_backend import MujocoBackend
+
+        return MujocoBackend(config, n_worlds, **backend_kwargs)
+    raise ValueError(f"unknown backend {name!r}; expected one of {list(BACKEND_NAMES)}")
+
+
+class BatchedMAUPEnv:
+    """B independent MAUP worlds of M UAVs stepped together (see module docstring).
+
+    Episodes of all worlds are synchronised: every world starts at ``reset`` and is
+    truncated after T slots; a UAV that leaves the area (boundary rule "terminate") stops
+    early, and its later actions are ignored.
+
+    Args:
+        config: Problem definition; default :class:`MAUPConfig()`.
+        n_worlds: Number of parallel worlds B.
+        backend: "kinematic" (eq. 5) or "mujoco" (physics).
+        backend_kwargs: Extra keyword arguments for the backend constructor.
+        monitor: Optional per-slot monitoring metrics added to the info.
+    """
+
+    def __init__(
+        self,
+        config: MAUPConfig | None = None,
+        n_worlds: int = 1,
+        backend: str = "kinematic",
+        backend_kwargs: dict[str, Any] | None = None,
+        monitor: Monitor | None = None,
+    ) -> None:
+        self.config = config or MAUPConfig()
+        scenario = self.config.scenario
+        self.backend_name = backend
+        self.backend = make_backend(backend, self.config, n_worlds, **(backend_kwargs or {}))
+        self.monitor = monitor
+        self.n_worlds = n_worlds
+        self.n_uavs = scenario.n_uavs
+        self.action_dim = ACTION_DIM
+        self.observes_velocity = bool(self.backend.observes_velocity)
+        m = self.n_uavs
+        self.obs_dim = 2 * m + 1 + (3 if self.observes_velocity else 0)
+        self.state_dim = 3 * m + 1 + (3 * m if self.observes_velocity else 0)
+        self.reference_energy_j = (
+            self.config.reward.reference_energy_j
+            if self.config.reward.reference_energy_j is not None
+            else self.config.power.hover_power_w * scenario.slot_s
+        )
+        self.reachable_distance_m = min(
+            scenario.max_distance_m, scenario.speed_mps * scenario.slot_s
+        )
+        self._others = np.array(
+            [[k for k in range(m) if k != j] for j in range(m)], dtype=int
+        ).reshape(m, m - 1)
+        self._rng = np.random.default_rng()
+        self._position = np.zeros((n_worlds, m, 3))
+        self._velocity = np.zeros((n_worlds, m, 3))
+        self._active = np.zeros((n_worlds, m), dtype=bool)
+        self._slot = 0
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def slot(self) -> int:
+        """Slots elapsed since reset."""
+        return self._slot
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since reset [s]."""
+        return self._slot * self.config.scenario.slot_s
+
+    @property
+    def active(self) -> np.ndarray:
+        """(B, M) bool copy: UAVs whose episode is still running."""
+        return self._active.copy()
+
+    @property
+    def positions_m(self) -> np.ndarray:
+        """(B, M, 3) copy of the UAV positions [m]."""
+        return self._position.copy()
+
+    @property
+    def velocities_mps(self) -> np.ndarray:
+        """(B, M, 3) copy of the UAV velocities at the last slot end [m/s]."""
+        return self._velocity.copy()
+
+    @property
+    def done(self) -> bool:
+        """True when no UAV of any world is active (call :meth:`reset`)."""
+        return not self._active.any()
+
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) float32 arrays of one agent's observation."""
+        m = self.n_uavs
+        high = np.concatenate(
+            [
+                np.full(2 * m, POSITION_OBS_LIMIT),
+                [1.0],
+                np.full(3 if self.observes_velocity else 0, VELOCITY_OBS_LIMIT),
+            ]
+        ).astype(np.float32)
+        low = -high
+        low[2 * m] = 0.0
+        return low, high
+
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) float32 arrays of the global state."""
+        m = self.n_uavs
+        parts_high = [np.full(2 * m, POSITION_OBS_LIMIT), np.ones(m), [1.0]]
+        parts_low = [np.full(2 * m, -POSITION_OBS_LIMIT), np.zeros(m), [0.0]]
+        if self.observes_velocity:
+            parts_high.append(np.full(3 * m, VELOCITY_OBS_LIMIT))
+            parts_low.append(np.full(3 * m, -VELOCITY_OBS_LIMIT))
+        return (
+            np.concatenate(parts_low).astype(np.float32),
+            np.concatenate(parts_high).astype(np.float32),
+        )
+
+    def lower_bound_j(self) -> float:
+        """Energy lower bound of one world, all UAVs, one episode [J] (DESIGN.md)."""
+        return self.n_uavs * energy_lower_bound_j(self.config.scenario, self.config.power)
+
+    # ----------------------------------------------------------------- API
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Start new episodes in every world.
+
+        Args:
+            seed: Seeds the environment's random generator (start positions). ``None``
+                continues the current generator.
+            options: ``{"start_xy_m": array}`` of shape (B, M, 2) or (M, 2) [m] to place the
+                UAVs explicitly (inside the area); otherwise uniform in
+                [margin, S - margin]^2.
+
+        Returns:
+            (observations (B, M, obs_dim), state (B, state_dim)), float32 copies.
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        scenario = self.config.scenario
+        shape = (self.n_worlds, self.n_uavs, 2)
+        options = options or {}
+        unknown = sorted(set(options) - {"start_xy_m"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; expected 'start_xy_m'")
+        if "start_xy_m" in options:
+            start = np.broadcast_to(np.asarray(options["start_xy_m"], dtype=float), shape).copy()
+            if (
+                not np.all(np.isfinite(start))
+                or np.any(start < 0)
+                or np.any(start > scenario.area_side_m)
+            ):
+                raise ValueError(
+                    f"start_xy_m must lie inside the area [0, {scenario.area_side_m}]^2 m"
+                )
+        else:
+            margin = scenario.start_margin_m
+            start = self._rng.uniform(margin, scenario.area_side_m - margin, size=shape)
+        self._position = self.backend.reset(start)
+        self._velocity = np.zeros_like(self._position)
+        self._active = np.ones((self.n_worlds, self.n_uavs), dtype=bool)
+        self._slot = 0
+        return self._observe(), self._state()
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Advance every world by one slot.
+
+        Args:
+            actions: (B, M, 3) in [-1, 1] (see :mod:`maup_mj.actions`); entries of inactive
+                UAVs are ignored.
+
+        Returns:
+            observations (B, M, obs_dim), state (B, state_dim), rewards (B, M),
+            terminated (B, M), truncated (B, M), info (dict of arrays, mostly (B, M)).
+        """
+        if self.done:
+            raise RuntimeError("every episode has ended; call reset() before step()")
+        scenario = self.config.scenario
+        actions = validate_actions(actions, (self.n_worlds, self.n_uavs, ACTION_DIM))
+        active = self._active.copy()
+        step_xy = np.where(active[..., None], displacement_m(actions, scenario.max_distance_m), 0.0)
+        commanded = np.sqrt(np.sum(step_xy * step_xy, axis=-1))
+        too_far = commanded > self.reachable_distance_m
+        if np.any(too_far):
+            step_xy *= np.where(
+                too_far, self.reachable_distance_m / np.maximum(commanded, 1e-12), 1.0
+            )[..., None]
+        start_xy = self._position[..., :2]
+        target = start_xy + step_xy
+        inside = np.all((target >= 0.0) & (target <= scenario.area_side_m), axis=-1)
+        leaving = active & ~inside
+        hovered = np.zeros_like(leaving)
+        if scenario.boundary == "hover":
+            target = np.where(leaving[..., None], start_xy, target)
+            hovered, leaving = leaving, np.zeros_like(leaving)
+
+        result = self.backend.fly_slot(target, active)
+        self._slot += 1
+        self._position = result.position_m
+        self._velocity = result.velocity_mps
+
+        energy = result.energy_j
+        flying_on = active & ~leaving
+        reward_energy = np.where(flying_on, self.reference_energy_j / np.maximum(energy, 1e-9), 0.0)
+        reward_boundary = np.where(leaving, scenario.out_of_area_penalty, 0.0)
+        terminated = leaving
+        truncated = flying_on & (self._slot >= scenario.n_slots)
+        self._active = flying_on & ~truncated
+
+        distance_flown = np.sqrt(np.sum((target - start_xy) ** 2, axis=-1))
+        info = self._info(result, active, distance_flown, leaving, hovered)
+        info["reward_energy"] = reward_energy
+        info["reward_boundary"] = reward_boundary
+        reward = reward_energy + reward_boundary
+        return self._observe(), self._state(), reward, terminated, truncated, info
+
+    def close(self) -> None:
+        """Release backend resources."""
+        self.backend.close()
+
+    # ----------------------------------------------------------------- internals
+    def _info(
+        self,
+        result: Any,
+        active: np.ndarray,
+        distance_flown: np.ndarray,
+        leaving: np.ndarray,
+        hovered: np.ndarray,
+    ) -> dict[str, np.ndarray]:
+        scenario = self.config.scenario
+        comm = self.config.comm
+        link = link_distance_m(
+            result.position_m[..., :2], scenario.altitude_m, scenario.base_station
+        )
+        ratio = sinr(received_power_w(link, comm), active, comm)
+        info: dict[str, np.ndarray] = {
+            "energy_j": result.energy_j,
+            "energy_flight_j": result.energy_flight_j,
+            "energy_hover_j": result.energy_hover_j,
+            "flight_time_s": result.flight_time_s,
+            "hover_time_s": result.hover_time_s,
+            "distance_m": np.where(active, distance_flown, 0.0),
+            "position_m": result.position_m.copy(),
+            "velocity_mps": result.velocity_mps.copy(),
+            "sinr_db": np.where(active, 10.0 * np.log10(np.maximum(ratio, 1e-30)), -np.inf),
+            "rate_bps": np.where(active, shannon_rate_bps(ratio, comm), 0.0),
+            "out_of_area": leaving.copy(),
+            "boundary_hover": hovered.copy(),
+            "was_active": active,
+        }
+        info.update(result.extras)
+        if self.monitor is not None:
+            info.update(self.monitor.measure(result.position_m, self.time_s))
+        return info
+
+    def _normalised_xy(self) -> np.ndarray:
+        side = self.config.scenario.area_side_m
+        return np.clip(
+            2.0 * self._position[..., :2] / side - 1.0, -POSITION_OBS_LIMIT, POSITION_OBS_LIMIT
+        )
+
+    def _normalised_velocity(self) -> np.ndarray:
+        v = self._velocity / self.config.scenario.speed_mps
+        return np.clip(v, -VELOCITY_OBS_LIMIT, VELOCITY_OBS_LIMIT)
+
+    def _observe(self) -> np.ndarray:
+        b, m = self.n_worlds, self.n_uavs
+        xy = self._normalised_xy()
+        parts = [
+            xy,
+            xy[:, self._others].reshape(b, m, 2 * (m - 1)),
+            np.full((b, m, 1), self._slot / self.config.scenario.n_slots),
+        ]
+        if self.observes_velocity:
+            parts.append(self._normalised_velocity())
+        return np.concatenate(parts, axis=-1).astype(np.float32)
+
+    def _state(self) -> np.ndarray:
+        b = self.n_worlds
+        parts = [
+            self._normalised_xy().reshape(b, -1),
+            self._active.astype(float),
+            np.full((b, 1), self._slot / self.config.scenario.n_slots),
+        ]
+        if self.observes_velocity:
+            parts.append(self._normalised_velocity().reshape(b, -1))
+        return np.concatenate(parts, axis=-1).astype(np.float32)

@@ -1,0 +1,42 @@
+"""Action mapping: continuity at w = 0 = 2 pi, inverse, validation."""
+
+import numpy as np
+import pytest
+
+from maup_mj.actions import decode_actions, displacement_m, encode_actions, validate_actions
+
+
+def test_encode_decode_round_trip():
+    rng = np.random.default_rng(0)
+    w = rng.uniform(0, 2 * np.pi, 100)
+    d = rng.uniform(0, 40, 100)
+    w2, d2 = decode_actions(encode_actions(w, d, 40.0), 40.0)
+    np.testing.assert_allclose(np.exp(1j * w2), np.exp(1j * w), atol=1e-12)
+    np.testing.assert_allclose(d2, d, atol=1e-12)
+
+
+def test_no_discontinuity_at_zero_direction():
+    just_below = encode_actions(2 * np.pi - 1e-6, 40.0, 40.0)
+    just_above = encode_actions(1e-6, 40.0, 40.0)
+    assert np.max(np.abs(just_below - just_above)) < 1e-5
+    np.testing.assert_allclose(
+        displacement_m(just_below, 40.0), displacement_m(just_above, 40.0), atol=1e-3
+    )
+
+
+def test_distance_fraction_endpoints():
+    assert decode_actions(np.array([1.0, 0.0, -1.0]), 40.0)[1] == 0.0
+    assert decode_actions(np.array([1.0, 0.0, 1.0]), 40.0)[1] == 40.0
+
+
+@pytest.mark.parametrize(
+    ("actions", "pattern"),
+    [
+        (np.zeros((1, 2, 2)), r"shape \(1, 2, 2\), expected \(1, 2, 3\)"),
+        (np.full((1, 2, 3), np.nan), "NaN"),
+        (np.full((1, 2, 3), 2.0), r"\[-1, 1\]"),
+    ],
+)
+def test_bad_actions_raise(actions, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        validate_actions(actions, (1, 2, 3))

@@ -1,0 +1,1 @@
+"""Learning: MAUP (MADDPG), DDPG and Random baselines, Tiny MAUP sizing, pruning, export."""
