@@ -7,12 +7,19 @@ Each subcommand lives next to the code it drives and registers itself through an
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 from collections.abc import Sequence
 
 from maup_mj.cli_common import add_scenario_arguments, config_from_args, print_json
 from maup_mj.registry import load_policy, policy_names
+
+_COMMANDS: tuple[tuple[str, str], ...] = (
+    ("maup_mj.train.trainer", "add_train_command"),
+    ("maup_mj.train.size", "add_size_command"),
+)
+"""Subcommands registered by the modules that implement them: (module, register function)."""
 
 
 def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
@@ -117,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_eval_command(subparsers)
     _add_demo_command(subparsers)
+    for module_name, function_name in _COMMANDS:
+        module = importlib.import_module(module_name)
+        getattr(module, function_name)(subparsers)
     return parser
 
 
