@@ -18,6 +18,7 @@ from maup_mj.registry import load_policy, policy_names
 _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.train.trainer", "add_train_command"),
     ("maup_mj.train.size", "add_size_command"),
+    ("maup_mj.video", "add_render_command"),
 )
 """Subcommands registered by the modules that implement them: (module, register function)."""
 

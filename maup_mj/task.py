@@ -33,6 +33,7 @@ shortened to V tau.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -233,13 +234,20 @@ class BatchedMAUPEnv:
         return self._observe(), self._state()
 
     def step(
-        self, actions: np.ndarray
+        self,
+        actions: np.ndarray,
+        *,
+        observer: Callable[[float], None] | None = None,
+        observer_period_s: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Advance every world by one slot.
 
         Args:
             actions: (B, M, 3) in [-1, 1] (see :mod:`maup_mj.actions`); entries of inactive
                 UAVs are ignored.
+            observer: Optional callback of the MuJoCo backend, called with the simulated
+                time [s] every ``observer_period_s`` during the slot (video frames).
+            observer_period_s: Observer period [s]; required with ``observer``.
 
         Returns:
             observations (B, M, obs_dim), state (B, state_dim), rewards (B, M),
@@ -266,7 +274,14 @@ class BatchedMAUPEnv:
             target = np.where(leaving[..., None], start_xy, target)
             hovered, leaving = leaving, np.zeros_like(leaving)
 
-        result = self.backend.fly_slot(target, active)
+        if observer is None:
+            result = self.backend.fly_slot(target, active)
+        elif self.backend_name == "mujoco":
+            result = self.backend.fly_slot(
+                target, active, observer=observer, observer_period_s=observer_period_s
+            )
+        else:
+            raise ValueError(f"an observer needs the mujoco backend, not {self.backend_name!r}")
         self._slot += 1
         self._position = result.position_m
         self._velocity = result.velocity_mps
