@@ -16,6 +16,7 @@ from maup_mj.cli_common import add_scenario_arguments, config_from_args, print_j
 from maup_mj.registry import load_policy, policy_names
 
 _COMMANDS: tuple[tuple[str, str], ...] = (
+    ("maup_mj.demo", "add_demo_command"),
     ("maup_mj.train.trainer", "add_train_command"),
     ("maup_mj.train.size", "add_size_command"),
     ("maup_mj.video", "add_render_command"),
@@ -49,6 +50,11 @@ def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--json", action="store_true", help="print one JSON object instead of a table"
     )
+    parser.add_argument(
+        "--no-monitor",
+        action="store_true",
+        help="skip the traffic-monitoring metrics (vehicles_seen, road_coverage of the camera footprints)",
+    )
     add_scenario_arguments(parser)
     parser.set_defaults(func=_run_eval)
 
@@ -56,51 +62,19 @@ def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
 def _run_eval(args: argparse.Namespace) -> int:
     config = config_from_args(args, policy=args.policy)
     policy = load_policy(args.policy, config)
-    from maup_mj.evaluation import evaluate
+    from maup_mj.evaluation import evaluate, traffic_monitor
 
     started = time.perf_counter()
+    monitor = None if args.no_monitor else traffic_monitor(config.scenario, args.seed)
     result = evaluate(
-        policy, config, args.backend, args.episodes, args.seed, progress=not args.json
-    )
+        policy, config, args.backend, args.episodes, args.seed, monitor=monitor,
+        progress=not args.json,
+    )  # fmt: skip
     result["wall_s"] = time.perf_counter() - started
     if args.json:
         print_json(result)
     else:
         _print_table([result])
-    return 0
-
-
-def _add_demo_command(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("demo", help="run the main demonstration job")
-    parser.add_argument("--seed", type=int, default=0, help="seed (default %(default)s)")
-    parser.add_argument(
-        "--episodes", type=int, default=4, help="episodes per policy (default %(default)s)"
-    )
-    parser.set_defaults(func=_run_demo)
-
-
-def _run_demo(args: argparse.Namespace) -> int:
-    from maup_mj.evaluation import evaluate
-
-    rows = []
-    for speed in (10.0, 15.0, 20.0):
-        for name in ("hover", "random", "oracle"):
-            ns = argparse.Namespace(
-                uavs=2,
-                speed=speed,
-                slots=200,
-                slot_seconds=4.0,
-                area=400.0,
-                max_distance=40.0,
-                altitude=50.0,
-                boundary=None,
-                params="paper",
-            )
-            config = config_from_args(ns, policy=name)
-            rows.append(
-                evaluate(load_policy(name, config), config, "kinematic", args.episodes, args.seed)
-            )
-    _print_table(rows)
     return 0
 
 
@@ -124,7 +98,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_eval_command(subparsers)
-    _add_demo_command(subparsers)
     for module_name, function_name in _COMMANDS:
         module = importlib.import_module(module_name)
         getattr(module, function_name)(subparsers)

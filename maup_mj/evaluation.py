@@ -10,7 +10,7 @@ from tqdm.auto import tqdm
 
 from maup_mj.baselines import Policy
 from maup_mj.energy import slot_energy_j
-from maup_mj.params import MAUPConfig
+from maup_mj.params import MAUPConfig, ScenarioParams
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
 MAX_WORLDS = {"kinematic": 256, "mujoco": 8}
@@ -121,3 +121,18 @@ def evaluate(
     for key, value in monitor_sums.items():
         result[key] = value / max(monitor_count, 1)
     return result
+
+
+def traffic_monitor(scenario: ScenarioParams, seed: int) -> Monitor:
+    """Footprint monitoring of the seeded highway traffic with the quadrotor's downward
+    camera (fovy read from ``assets/quadrotor.xml``), for ``vehicles_seen`` and
+    ``road_coverage`` in the step info and the evaluation summary."""
+    import mujoco
+
+    from maup_mj.monitoring import TrafficMonitor
+    from maup_mj.traffic import TrafficModel
+    from maup_mj.vehicle import CAMERA_NAME, QUADROTOR_XML
+
+    model = mujoco.MjModel.from_xml_path(str(QUADROTOR_XML))
+    traffic = TrafficModel.from_seed(scenario, seed)
+    return TrafficMonitor.from_camera(scenario, traffic, model, CAMERA_NAME)

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 from tqdm.auto import tqdm
 
+from maup_mj.energy import slot_energy_j
 from maup_mj.monitoring import TrafficMonitor
 from maup_mj.params import MAUPConfig, ScenarioParams
 from maup_mj.rendering import (
@@ -575,11 +576,24 @@ class _EpisodeRecorder:
         self.running_energy_j = np.zeros(m)
         """Live-power integral since the current slot started [J] (HUD only)."""
         self.last_time_s = 0.0
+        self.kinematic_energy_j = np.zeros(m)
+        """Eq. 5 energy of the distances commanded in the completed slots [J]."""
+        self.energy_terms_j: dict[str, np.ndarray] = {}
+        """Per-UAV totals of every ``energy_*_j`` term of the step info [J]."""
 
     def end_slot(self, info: dict[str, np.ndarray]) -> None:
         """Take the exact slot energy from the step info."""
+        scenario = self.env.config.scenario
         was_active = info["was_active"][0]
         self.slot_energy_j += np.where(was_active, info["energy_j"][0], 0.0)
+        flight, hover = slot_energy_j(
+            info["distance_m"][0], scenario.speed_mps, scenario.slot_s, self.env.config.power
+        )
+        self.kinematic_energy_j += np.where(was_active, flight + hover, 0.0)
+        for key, value in info.items():
+            if key.startswith("energy_") and key.endswith("_j") and key != "energy_j":
+                total = self.energy_terms_j.setdefault(key, np.zeros_like(self.slot_energy_j))
+                total += np.where(was_active, value[0], 0.0)
         self.running_energy_j[:] = 0.0
         self.active = self.env.active[0]
         self.slot += 1
@@ -751,6 +765,9 @@ def _run_episode(
         "slots": recorder.slot,
         "energy_j": float(energy_j.sum()),
         "energy_per_uav_j": [float(e) for e in energy_j],
+        "kinematic_energy_j": float(recorder.kinematic_energy_j.sum()),
+        "kinematic_energy_per_uav_j": [float(e) for e in recorder.kinematic_energy_j],
+        "energy_terms_j": {k: float(v.sum()) for k, v in sorted(recorder.energy_terms_j.items())},
         "bound_j": float(bound_j),
         "ratio": float(energy_j.sum() / bound_j),
         "vehicles_seen_mean": [float(v) for v in vehicles.mean(axis=0)] if vehicles.size else [],

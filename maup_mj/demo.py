@@ -1,0 +1,176 @@
+"""The main job (``make demo``): the shipped Tiny MAUP policy flies the MuJoCo swarm over the
+highway; writes an evaluation video and an energy report.
+
+The report compares, for the same episode: the energy measured on the physics stack
+(rotor power from simulated thrust), the paper's kinematic prediction (eq. 5) for the very
+distances the policy commanded, and the oracle lower bound; plus the monitoring metrics of
+the downward cameras. Hover and Oracle baselines are flown on the physics stack for the same
+seed as a reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from maup_mj.evaluation import evaluate
+from maup_mj.params import MAUPConfig, ScenarioParams, power_params
+from maup_mj.registry import SHIPPED_POLICIES, load_policy
+
+DEFAULT_POLICY = "tiny-maup"
+BASELINES = ("hover", "oracle")
+
+
+def add_demo_command(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``maup-mj demo``."""
+    parser = subparsers.add_parser(
+        "demo",
+        help="main job: the shipped Tiny MAUP flies the MuJoCo swarm; writes a video and an energy report",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--policy",
+        default=DEFAULT_POLICY,
+        help="policy to fly: 'tiny-maup' (shipped), a baseline name or a checkpoint path (default %(default)s)",
+    )
+    parser.add_argument(
+        "--slots", type=int, default=50, help="slots of 4 s to fly and film (default %(default)s)"
+    )
+    parser.add_argument(
+        "--uavs", type=int, default=2, help="number of UAVs M (default %(default)s)"
+    )
+    parser.add_argument(
+        "--speed", type=float, default=20.0, help="flight speed V in m/s (default %(default)s)"
+    )
+    parser.add_argument(
+        "--params", choices=["paper", "zeng"], default="paper", help="power parameter set"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of start, traffic and policy")
+    parser.add_argument(
+        "--out", type=Path, default=Path("videos/demo"), help="output folder (default %(default)s)"
+    )
+    parser.add_argument(
+        "--no-baselines",
+        action="store_true",
+        help="skip flying the Hover and Oracle baselines on the physics stack for comparison",
+    )
+    parser.set_defaults(func=run_demo)
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """Fly, film and report (see module docstring)."""
+    from maup_mj.video import VideoSettings, render_episode
+
+    policy_name = args.policy
+    if policy_name in SHIPPED_POLICIES and not SHIPPED_POLICIES[policy_name].is_file():
+        raise ValueError(
+            f"the shipped policy {policy_name!r} is missing at {SHIPPED_POLICIES[policy_name]}; "
+            "produce it with the command in maup_mj/checkpoints/README.md"
+        )
+    scenario = ScenarioParams(n_uavs=args.uavs, n_slots=args.slots, speed_mps=args.speed)
+    config = MAUPConfig(scenario=scenario, power=power_params(args.params))
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    policy = load_policy(policy_name, config)
+    print(f"maup-mj demo: {policy_name} flies {args.uavs} UAVs for {args.slots} slots on MuJoCo")
+    video = render_episode(
+        policy, config, out / "eval.mp4", seed=args.seed, settings=VideoSettings(), start="road"
+    )
+    baselines: dict[str, dict[str, Any]] = {}
+    if not args.no_baselines:
+        for name in BASELINES:
+            baselines[name] = evaluate(
+                load_policy(name, config), config, "mujoco", 1, args.seed, progress=True
+            )
+    report = _report(policy_name, config, video, baselines, time.perf_counter() - started)
+    (out / "energy_report.json").write_text(json.dumps(report, indent=2) + "\n")
+    markdown = _markdown(report)
+    (out / "energy_report.md").write_text(markdown)
+    print()
+    print(markdown)
+    print(f"video:  {video['video']}")
+    print(f"report: {out / 'energy_report.md'} (and .json)")
+    return 0
+
+
+def _report(
+    policy: str,
+    config: MAUPConfig,
+    video: dict[str, Any],
+    baselines: dict[str, dict[str, Any]],
+    wall_s: float,
+) -> dict[str, Any]:
+    physics = video["energy_j"]
+    kinematic = video["kinematic_energy_j"]
+    rows = [
+        {
+            "policy": policy,
+            "physics_energy_j": physics,
+            "kinematic_energy_j": kinematic,
+            "physics_over_kinematic": physics / kinematic,
+            "bound_j": video["bound_j"],
+            "ratio_to_bound": video["ratio"],
+        }
+    ]
+    for name, result in baselines.items():
+        rows.append(
+            {
+                "policy": name,
+                "physics_energy_j": result["energy_j"],
+                "kinematic_energy_j": result["kinematic_energy_j"],
+                "physics_over_kinematic": result["energy_j"] / result["kinematic_energy_j"],
+                "bound_j": result["bound_j"],
+                "ratio_to_bound": result["ratio"],
+            }
+        )
+    return {
+        "policy": policy,
+        "scenario": video["settings"]["scenario"],
+        "power_set": config.power.name,
+        "seed": video["seed"],
+        "rows": rows,
+        "energy_terms_j": video["energy_terms_j"],
+        "vehicles_seen_mean": video["vehicles_seen_mean"],
+        "road_coverage_mean": video["road_coverage_mean"],
+        "video": video["video"],
+        "frames": video["frames"],
+        "wall_s": wall_s,
+    }
+
+
+def _markdown(report: dict[str, Any]) -> str:
+    scenario = report["scenario"]
+    lines = [
+        f"# Energy report: {report['policy']} on the MuJoCo swarm",
+        "",
+        f"{scenario['n_uavs']} UAVs, {scenario['n_slots']} slots of {scenario['slot_s']} s, "
+        f"V = {scenario['speed_mps']} m/s, power set '{report['power_set']}', seed {report['seed']}.",
+        "Physics energy: rotor power from simulated thrust; kinematic: eq. 5 for the distances "
+        "the policy commanded; bound: oracle lower bound of the kinematic model.",
+        "",
+        "| policy | physics kJ | kinematic kJ | physics / kinematic | bound kJ | physics / bound |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in report["rows"]:
+        lines.append(
+            f"| {row['policy']} | {row['physics_energy_j'] / 1e3:.2f} | "
+            f"{row['kinematic_energy_j'] / 1e3:.2f} | {row['physics_over_kinematic']:.4f} | "
+            f"{row['bound_j'] / 1e3:.2f} | {row['ratio_to_bound']:.4f} |"
+        )
+    lines += ["", "Energy terms of the demo policy (all UAVs):", ""]
+    for key, value in report["energy_terms_j"].items():
+        lines.append(f"- {key}: {value / 1e3:.2f} kJ")
+    seen = ", ".join(f"{v:.2f}" for v in report["vehicles_seen_mean"])
+    lines += [
+        "",
+        f"Monitoring: mean vehicles in view per UAV [{seen}], "
+        f"mean road coverage {100 * report['road_coverage_mean']:.1f} %.",
+        f"Video: {report['video']} ({report['frames']} frames); wall time {report['wall_s']:.0f} s.",
+        "",
+    ]
+    return "\n".join(lines)
