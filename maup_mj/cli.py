@@ -20,6 +20,7 @@ _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.train.trainer", "add_train_command"),
     ("maup_mj.train.size", "add_size_command"),
     ("maup_mj.video", "add_render_command"),
+    ("maup_mj.bench", "add_bench_command"),
 )
 """Subcommands registered by the modules that implement them: (module, register function)."""
 

@@ -1088,3 +1088,16 @@ def _print_bench(result: dict[str, Any]) -> None:
         f"encode {video['encode_wall_s']:.1f} s; "
         f"200 slots extrapolated: {video['extrapolated_200_slot_wall_s']:.0f} s"
     )
+
+
+def bench_render_target(seconds: float) -> dict[str, Any]:
+    """``maup-mj bench render``: :func:`bench_render` with its table printed as it runs.
+
+    ``seconds`` scales the number of frames timed per camera (about 60 frames per second
+    of budget, at least 30).
+    """
+    return bench_render(frames=max(30, int(60 * seconds)), verbose=True)
+
+
+def print_render_figures(figures: dict[str, Any]) -> None:
+    """Nothing more to print: :func:`bench_render` already printed its table."""

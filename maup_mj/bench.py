@@ -1,0 +1,256 @@
+"""``maup-mj bench``: throughput benchmarks (printed figures, never asserted by tests).
+
+Targets are looked up in :data:`BENCHMARKS` (name -> (module, run function, print function)),
+imported lazily so that a module can add its own benchmark by adding one entry here or by
+calling :func:`register_benchmark` before the parser is built. A run function takes the
+measuring time per figure in seconds and returns a JSON-serialisable dict; a print function
+prints that dict as a table.
+
+``physics`` measures, for one world of 1, 2 and 8 drones and for 32 worlds of 2 drones, in
+the same run and on the same models:
+
+* ``bare``: ``mj_step`` of the backend's physics models with constant (hover) controls, one
+  whole slot per call, i.e. MuJoCo alone;
+* ``stack``: :meth:`maup_mj.mujoco_backend.MujocoBackend.fly_slot` (reference, cascaded PID,
+  drag, MuJoCo, rotor power model, energy bookkeeping) flying random hops of up to d_max.
+
+Both are in drone-physics-steps per second (drones x 500 Hz steps per wall second). Each
+figure is the best of several short rounds, alternating bare and stack, because the machine is
+shared and interference only ever slows a round down.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import time
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from maup_mj.params import MAUPConfig
+
+PHYSICS_CONFIGS: tuple[tuple[int, int], ...] = ((1, 1), (1, 2), (1, 8), (32, 2))
+"""(worlds, drones per world) of the physics benchmark."""
+
+BENCHMARKS: dict[str, tuple[str, str, str]] = {
+    "physics": ("maup_mj.bench", "bench_physics", "print_physics"),
+    "kinematic": ("maup_mj.bench_kinematic", "bench_kinematic", "print_kinematic"),
+    "render": ("maup_mj.video", "bench_render_target", "print_render_figures"),
+}
+"""Benchmark name -> (module, run function, print function)."""
+
+_ROUNDS = 3
+
+
+def register_benchmark(name: str, module: str, run: str, show: str) -> None:
+    """Add a benchmark target (call before :func:`add_bench_command`).
+
+    Args:
+        name: Target name on the command line.
+        module: Importable module holding the two functions.
+        run: Name of ``run(seconds: float) -> dict``.
+        show: Name of ``show(figures: dict) -> None``.
+    """
+    if not name.isidentifier() or name == "all":
+        raise ValueError(f"benchmark name {name!r} must be an identifier other than 'all'")
+    BENCHMARKS[name] = (module, run, show)
+
+
+def _resolve(name: str) -> tuple[Callable[[float], dict[str, Any]], Callable[[dict], None]]:
+    module_name, run, show = BENCHMARKS[name]
+    module = importlib.import_module(module_name)
+    return getattr(module, run), getattr(module, show)
+
+
+def _bare_rate(backend: Any, seconds: float) -> float:
+    """Drone-steps/s of mj_step alone on the backend's models, constant hover controls."""
+    steps = backend.physics_steps_per_control * backend.control_steps_per_slot
+    models = backend.models
+    datas = [mujoco.MjData(model) for model in models]
+    hover = backend.vehicle.hover_thrust_n
+    swarms = [chunk.swarm for chunk in backend._chunks]
+    for swarm, data, live in zip(swarms, datas, backend.datas, strict=True):
+        # Every drone level and at rest at its current position with the hover thrust: an
+        # exact equilibrium, so the open-loop run stays finite (the cost does not depend on
+        # the state: there are no contacts).
+        data.qpos[:] = live.qpos
+        data.qpos[swarm.qpos_index[..., 3:]] = (1.0, 0.0, 0.0, 0.0)
+        data.ctrl[:] = hover
+        data.act[:] = hover
+    calls = 0
+    started = time.perf_counter()
+    while True:
+        for model, data in zip(models, datas, strict=True):
+            mujoco.mj_step(model, data, steps)
+        calls += 1
+        elapsed = time.perf_counter() - started
+        if elapsed >= seconds:
+            return calls * steps * backend.n_worlds * backend.n_uavs / elapsed
+
+
+def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple[float, float]:
+    """Drone-steps/s and simulated s per wall s of fly_slot flying random hops."""
+    scenario = backend.config.scenario
+    shape = (backend.n_worlds, backend.n_uavs)
+    active = np.ones(shape, dtype=bool)
+    steps = backend.physics_steps_per_control * backend.control_steps_per_slot
+    slots = 0
+    started = time.perf_counter()
+    while True:
+        position = backend.positions_m()[..., :2]
+        angle = rng.uniform(0.0, 2.0 * np.pi, shape)
+        distance = rng.uniform(0.0, scenario.max_distance_m, shape)
+        target = position + distance[..., None] * np.stack([np.cos(angle), np.sin(angle)], -1)
+        backend.fly_slot(np.clip(target, 0.0, scenario.area_side_m), active)
+        slots += 1
+        elapsed = time.perf_counter() - started
+        if elapsed >= seconds:
+            rate = slots * steps * backend.n_worlds * backend.n_uavs / elapsed
+            return rate, slots * scenario.slot_s / elapsed
+
+
+def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    config = MAUPConfig().with_scenario(n_uavs=n_uavs)
+    rng = np.random.default_rng(0)
+    side = config.scenario.area_side_m
+    backend = MujocoBackend(config, n_worlds)
+    layouts = {"": backend}
+    if backend.n_physics_models > 1:
+        layouts["_one_model"] = MujocoBackend(config, n_worlds, drones_per_model=None)
+    for candidate in layouts.values():
+        candidate.reset(rng.uniform(0.3 * side, 0.7 * side, (n_worlds, n_uavs, 2)))
+    per_round = seconds / _ROUNDS
+    best: dict[str, float] = {}
+    # Rounds alternate between the figures so that a burst of load elsewhere on the machine
+    # hits all of them; each figure keeps its best round.
+    for _ in range(_ROUNDS):
+        for suffix, candidate in layouts.items():
+            bare = _bare_rate(candidate, per_round)
+            stack, sim_per_wall = _stack_rate(candidate, rng, per_round)
+            if bare > best.get("bare" + suffix, 0.0):
+                best["bare" + suffix] = bare
+            if stack > best.get("stack" + suffix, 0.0):
+                best["stack" + suffix] = stack
+                best["factor" + suffix] = sim_per_wall
+    entry: dict[str, Any] = {
+        "worlds": n_worlds,
+        "drones_per_world": n_uavs,
+        "bare_steps_per_s": best["bare"],
+        "stack_steps_per_s": best["stack"],
+        "ratio": best["stack"] / best["bare"],
+        "real_time_factor": best["factor"],
+        "physics_models": backend.n_physics_models,
+        "control_hz": backend.control_hz,
+        "controller_us_per_call": _controller_us(backend, per_round),
+    }
+    if "_one_model" in layouts:
+        entry["bare_one_model_steps_per_s"] = best["bare_one_model"]
+        entry["stack_one_model_steps_per_s"] = best["stack_one_model"]
+    return entry
+
+
+def _controller_us(backend: Any, seconds: float) -> float:
+    """Wall time of one cascaded-PID call for all the backend's drones [us] (best of runs)."""
+    from maup_mj.controllers.cascade import DroneState
+
+    qpos, qvel = backend._state()
+    state = DroneState(
+        np.array(qpos[:, :3]), np.array(qvel[:, :3]), np.array(qpos[:, 3:7]), np.array(qvel[:, 3:])
+    )
+    reference = backend.reference.sample(backend.time_s)
+    best = float("inf")
+    deadline = time.perf_counter() + seconds
+    while time.perf_counter() < deadline:
+        started = time.perf_counter()
+        for _ in range(20):
+            backend.controller(state, reference)
+        best = min(best, (time.perf_counter() - started) / 20)
+    backend.controller.reset()
+    return best * 1e6
+
+
+def bench_physics(seconds: float = 3.0) -> dict[str, Any]:
+    """Bare MuJoCo vs the full physics stack for :data:`PHYSICS_CONFIGS`.
+
+    Args:
+        seconds: Measuring time per figure and configuration [s].
+    """
+    if not seconds > 0:
+        raise ValueError(f"seconds must be > 0, got {seconds!r}")
+    return {
+        "configs": [_measure_config(b, m, seconds) for b, m in PHYSICS_CONFIGS],
+        "unit": "drone-physics-steps per second (drones x physics steps / wall s)",
+    }
+
+
+def print_physics(figures: dict[str, Any]) -> None:
+    """Print the figures of :func:`bench_physics` as a table."""
+    print("physics: drone-physics-steps per second (500 Hz physics, 250 Hz control)")
+    header = (
+        f"{'worlds':>6} {'drones':>6} {'models':>6} {'bare':>12} {'stack':>12} {'ratio':>7} "
+        f"{'x real time':>11} {'PID call us':>11}"
+    )
+    print(header)
+    print("-" * len(header))
+    for row in figures["configs"]:
+        print(
+            f"{row['worlds']:>6} {row['drones_per_world']:>6} {row['physics_models']:>6} "
+            f"{row['bare_steps_per_s']:>12,.0f} {row['stack_steps_per_s']:>12,.0f} "
+            f"{row['ratio']:>7.1%} {row['real_time_factor']:>11.1f} "
+            f"{row['controller_us_per_call']:>11.0f}"
+        )
+        if "bare_one_model_steps_per_s" in row:
+            bare, stack = row["bare_one_model_steps_per_s"], row["stack_one_model_steps_per_s"]
+            print(
+                f"{'':>6} {'':>6} {1:>6} {bare:>12,.0f} {stack:>12,.0f} {stack / bare:>7.1%}"
+                "  (the same worlds in one model)"
+            )
+
+
+def add_bench_command(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``maup-mj bench TARGET [--json] [--seconds S]``."""
+    parser = subparsers.add_parser(
+        "bench",
+        help="measure throughput (physics stack vs bare MuJoCo, ...)",
+        description="Throughput benchmarks; figures are printed, never asserted.",
+    )
+    parser.add_argument(
+        "target",
+        nargs="?",
+        default="physics",
+        choices=[*BENCHMARKS, "all"],
+        help="what to measure (default %(default)s)",
+    )
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=3.0,
+        help="measuring time per figure and configuration in s (default %(default)s)",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    if not args.seconds > 0:
+        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+    names = list(BENCHMARKS) if args.target == "all" else [args.target]
+    results = {}
+    for name in names:
+        run, show = _resolve(name)
+        results[name] = run(args.seconds)
+        if not args.json:
+            show(results[name])
+    if args.json:
+        print(json.dumps(results[names[0]] if len(names) == 1 else results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    print_physics(bench_physics())

@@ -1,0 +1,814 @@
+"""Slot dynamics in MuJoCo: rigid-body quadrotors, cascaded PID and the rotor power model.
+
+One :meth:`MujocoBackend.fly_slot` is one slot of tau seconds of B worlds x M drones. At the
+slot start every active drone gets a rest-to-rest straight-line reference from where its
+reference is (the previous waypoint) to its new waypoint at the scenario altitude (cruise
+speed V, acceleration limit a_max). One vectorised cascaded PID call serves every drone of
+every world at ``control_hz`` with a zero-order hold over k physics steps
+(``mj_step(nstep=k)``); MuJoCo integrates the rigid bodies at the model's 500 Hz with the
+motors' first-order lag. Fuselage drag F = -0.5 rho S_FP |v - w| (v - w) acts at each centre
+of mass through ``xfrc_applied`` (held over the control period, like the motor commands).
+
+Energy: after every control period the rotor thrusts (actuator force after the lag) and the
+rotor-hub velocities (velocimeters, wind removed) are fed to the rotor power model
+(:class:`~maup_mj.rotor_power.RotorPowerModel`), and the shaft power times the control period
+is added to the slot energy. MuJoCo evaluates sensors at the start of each physics step, so
+the sample read after ``mj_step(nstep=2)`` belongs to the middle of the 2-step control period
+(midpoint rule). Sampling after every physics step instead (``power_every_physics_step=True``)
+changes slot energies by less than 0.01 % (measured in tests/test_mujoco_backend.py) for twice
+the Python work, so the default samples once per control period. Energy spent before the
+reference reaches the waypoint is flight energy, the rest hover energy (split inside the
+control period that contains the arrival).
+
+Hot path: with ``compiled=True`` (default) the reference, controller and rotor power run as
+numba kernels (:mod:`maup_mj.compiled`, the same math as the NumPy classes); MjData blocks are
+read and written through strided views, not fancy indexing. Layout: the drones are simulated
+in "physics chunks", each one :class:`mujoco.MjModel` of up to ``drones_per_model`` drones
+with its own :class:`mujoco.MjData`. MuJoCo's site transmission costs O(n_actuators x n_dofs)
+per step, so one model of 64 drones steps at about 350k drone-steps/s on this machine while
+models of 8 drones reach about 840k (``maup-mj bench physics`` prints both layouts).
+``drones_per_model=None`` puts every world into one model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from maup_mj.backend import SlotResult
+from maup_mj.controllers.cascade import CascadedPIDController, DroneState
+from maup_mj.controllers.gains import ControllerGains
+from maup_mj.controllers.trajectory import WaypointReference
+from maup_mj.params import MAUPConfig
+from maup_mj.rotor_power import ROTOR_SPEED_MODES, RotorPowerModel
+from maup_mj.swarm_model import SwarmModel, build_swarm, drone_prefix
+
+WAYPOINT_TOLERANCE_M = 0.5
+"""A waypoint counts as reached when the drone ends the slot within this distance [m]."""
+
+DEFAULT_DRONES_PER_MODEL = 8
+"""Drones per physics chunk (the fastest size measured, see the module docstring)."""
+
+EXTRA_KEYS: tuple[str, ...] = (
+    "energy_induced_j",
+    "energy_profile_j",
+    "energy_axial_j",
+    "energy_unclamped_j",
+    "energy_drag_j",
+    "mean_power_w",
+    "peak_power_w",
+    "peak_tilt_deg",
+    "saturation_time_s",
+    "tracking_error_m",
+    "waypoint_reached",
+    "vortex_ring_time_s",
+)
+"""Keys of :attr:`SlotResult.extras` of this backend, each (B, M)."""
+
+INDUCED_NEWTON_STEPS = 1
+"""Newton steps per power sample, warm-started from the previous sample's induced velocity.
+The hub inflow changes little in one control period, so one quadratically converging step
+tracks the root: over a 40 m hop the slot energy differs from 8 steps by 3e-6 relative, and
+tests/test_mujoco_backend.py checks the result against a cold 50-step solve."""
+
+
+class SimulationDivergedError(RuntimeError):
+    """The physics produced a non-finite state, a MuJoCo warning or a drone tilted past 90 deg."""
+
+
+def _integer_ratio(numerator: float, denominator: float) -> int | None:
+    """``numerator / denominator`` if it is a positive integer (to 1e-9 relative), else None."""
+    ratio = numerator / denominator
+    count = round(ratio)
+    if count < 1 or abs(ratio - count) > 1e-9 * max(ratio, 1.0):
+        return None
+    return int(count)
+
+
+def _affine_view(array: np.ndarray, index: np.ndarray) -> np.ndarray | None:
+    """A strided view ``v`` of the 1-D ``array`` with ``v[i, ...] == array[index[i, ...]]``.
+
+    Returns None unless ``index`` is an affine function of its multi-index with non-negative
+    steps (true for every block of a swarm's MjData: the drones are stored one after another).
+    """
+    index = np.asarray(index, dtype=np.int64)
+    if array.ndim != 1 or not array.flags.c_contiguous or index.size == 0:
+        return None
+    origin = int(index.flat[0])
+    steps = []
+    for axis, size in enumerate(index.shape):
+        if size == 1:
+            steps.append(0)
+            continue
+        unit = [0] * index.ndim
+        unit[axis] = 1
+        steps.append(int(index[tuple(unit)]) - origin)
+    grid = np.indices(index.shape).reshape(index.ndim, -1)
+    predicted = origin + np.asarray(steps, dtype=np.int64) @ grid
+    if min(steps) < 0 or not np.array_equal(predicted, index.ravel()):
+        return None
+    return np.lib.stride_tricks.as_strided(
+        array[origin:],
+        shape=index.shape,
+        strides=tuple(step * array.itemsize for step in steps),
+        writeable=True,
+    )
+
+
+class _Field:
+    """Rows of one MjData array for the drones of a chunk: a live view when possible."""
+
+    def __init__(self, array: np.ndarray, index: np.ndarray) -> None:
+        self.array = array
+        self.index = np.asarray(index, dtype=np.int64)
+        self.view = _affine_view(array, self.index)
+
+    def read(self) -> np.ndarray:
+        """The values (a live view of MjData, or a copy when no view exists)."""
+        return self.view if self.view is not None else self.array[self.index]
+
+    def write(self, values: np.ndarray | float) -> None:
+        if self.view is not None:
+            self.view[...] = values
+        else:
+            self.array[self.index] = values
+
+
+@dataclass
+class _Chunk:
+    """One physics chunk: a model of some worlds, its data and its read/write plans."""
+
+    swarm: SwarmModel
+    data: mujoco.MjData
+    drones: slice  # rows of the global (N, ...) arrays
+    qpos: _Field  # (n, 7)
+    qvel: _Field  # (n, 6)
+    ctrl: _Field  # (n, 4)
+    act: _Field  # (n, 4)
+    drag: _Field  # (n, 3): force part of xfrc_applied
+    hub_velocity: _Field  # (n, 4, 3) velocimeters
+    thrust: _Field  # (n, 4) actuatorfrc sensors
+    warnings: object
+    warning_count: int = 0
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.swarm.model
+
+
+class MujocoBackend:
+    """MuJoCo physics backend of the MAUP task (implements :class:`maup_mj.backend.SlotBackend`).
+
+    Args:
+        config: Problem instance (scenario: M, H, tau, V; power: the power set).
+        n_worlds: Number of independent worlds B.
+        control_hz: Controller rate [Hz]; its period must be an integer multiple of the
+            model timestep and the slot an integer multiple of the period.
+        max_accel_mps2: Acceleration limit a_max of the reference trajectory [m/s^2].
+        rotor_speed_mode: "constant" (eq. 4's constant rotor speed) or "fixed-pitch".
+        gains: Controller gains (default :class:`ControllerGains`).
+        arena: Scenery to attach the drones into (see :func:`maup_mj.swarm_model.build_swarm`);
+            only allowed when every drone fits in one physics chunk.
+        wind_mps: Uniform wind velocity in the world frame [m/s].
+        camera_fovy_deg: Field of view of the downward cameras [deg] (None: MJCF value).
+        drones_per_model: Largest number of drones per physics chunk (whole worlds per
+            chunk; a world larger than this gets a chunk of its own); None: one model.
+        power_every_physics_step: Evaluate the rotor power after every physics step instead
+            of once per control period (slower; for accuracy checks).
+        compiled: Run the reference, controller and rotor power through the numba kernels of
+            :mod:`maup_mj.compiled` (same math as the NumPy classes, checked to 1e-9 by
+            tests/test_compiled.py and tests/test_mujoco_backend.py); False runs the NumPy
+            reference implementations.
+
+    Attributes:
+        swarm: Swarm model of the first physics chunk (all worlds when there is one chunk;
+            element names always carry the batch-wide world index).
+        model: Its compiled model.
+        data: Its data (holds world 0, the one to render).
+
+    Raises:
+        ValueError: On a bad argument, or clocks that are not integer multiples of each other.
+    """
+
+    name = "mujoco"
+    observes_velocity = True
+
+    def __init__(
+        self,
+        config: MAUPConfig,
+        n_worlds: int = 1,
+        *,
+        control_hz: float = 250.0,
+        max_accel_mps2: float = 10.0,
+        rotor_speed_mode: str = "constant",
+        gains: ControllerGains | None = None,
+        arena: object | None = None,
+        wind_mps: Sequence[float] = (0.0, 0.0, 0.0),
+        camera_fovy_deg: float | None = None,
+        drones_per_model: int | None = DEFAULT_DRONES_PER_MODEL,
+        power_every_physics_step: bool = False,
+        compiled: bool = True,
+    ) -> None:
+        if not isinstance(config, MAUPConfig):
+            raise ValueError(f"config must be a MAUPConfig, got {type(config).__name__}")
+        if isinstance(n_worlds, bool) or not isinstance(n_worlds, int | np.integer) or n_worlds < 1:
+            raise ValueError(f"n_worlds must be an int >= 1, got {n_worlds!r}")
+        _check_positive("control_hz", control_hz, "Hz")
+        _check_positive("max_accel_mps2", max_accel_mps2, "m/s^2")
+        if rotor_speed_mode not in ROTOR_SPEED_MODES:
+            raise ValueError(
+                f"rotor_speed_mode {rotor_speed_mode!r} is not one of {ROTOR_SPEED_MODES}"
+            )
+        if gains is None:
+            gains = ControllerGains()
+        elif not isinstance(gains, ControllerGains):
+            raise ValueError(f"gains must be a ControllerGains, got {type(gains).__name__}")
+        wind = np.asarray(wind_mps, dtype=np.float64)
+        if wind.shape != (3,) or not np.all(np.isfinite(wind)):
+            raise ValueError(
+                f"wind_mps must be 3 finite numbers (x, y, z) in m/s, got {wind_mps!r}"
+            )
+        if drones_per_model is not None and (
+            isinstance(drones_per_model, bool)
+            or not isinstance(drones_per_model, int | np.integer)
+            or drones_per_model < 1
+        ):
+            raise ValueError(
+                f"drones_per_model must be an int >= 1 or None, got {drones_per_model!r}"
+            )
+
+        self.config = config
+        self.n_worlds = int(n_worlds)
+        self.n_uavs = config.scenario.n_uavs
+        n = self.n_worlds * self.n_uavs
+        self._n = n
+        worlds_per_chunk = (
+            self.n_worlds
+            if drones_per_model is None
+            else max(1, min(self.n_worlds, int(drones_per_model) // self.n_uavs))
+        )
+        if arena is not None and worlds_per_chunk < self.n_worlds:
+            raise ValueError(
+                f"an arena needs every drone in one physics model, but {self.n_worlds} worlds x "
+                f"{self.n_uavs} drones exceed drones_per_model = {drones_per_model}; pass "
+                "drones_per_model=None"
+            )
+        self._chunks = self._build_chunks(worlds_per_chunk, arena, camera_fovy_deg)
+        self._stepping = [(chunk.model, chunk.data) for chunk in self._chunks]
+        self.swarm: SwarmModel = self._chunks[0].swarm
+        self.model: mujoco.MjModel = self.swarm.model
+        self.data: mujoco.MjData = self._chunks[0].data
+
+        timestep = float(self.model.opt.timestep)
+        control_period = 1.0 / float(control_hz)
+        steps = _integer_ratio(control_period, timestep)
+        if steps is None:
+            raise ValueError(
+                f"the control period 1 / control_hz = {control_period:g} s must be an integer "
+                f"multiple of the physics timestep {timestep:g} s"
+            )
+        periods = _integer_ratio(config.scenario.slot_s, steps * timestep)
+        if periods is None:
+            raise ValueError(
+                f"the slot duration {config.scenario.slot_s:g} s must be an integer multiple of "
+                f"the control period {steps * timestep:g} s"
+            )
+        self.timestep_s = timestep
+        self.physics_steps_per_control = steps
+        self.control_period_s = steps * timestep
+        self.control_steps_per_slot = periods
+        self.control_hz = 1.0 / self.control_period_s
+        self.max_accel_mps2 = float(max_accel_mps2)
+        self.wind_mps = wind
+        self.power_every_physics_step = bool(power_every_physics_step)
+        self.rotor_speed_mode = rotor_speed_mode
+
+        vehicle = self.swarm.vehicle
+        self.vehicle = vehicle
+        power = config.power
+        self.drag_coefficient_kgpm = 0.5 * power.air_density_kgpm3 * power.flat_plate_area_m2
+        self.power_model = RotorPowerModel.from_params(
+            power,
+            hover_thrust_n=vehicle.hover_thrust_n,
+            n_rotors=vehicle.n_rotors,
+            rotor_speed_mode=rotor_speed_mode,
+            newton_steps=INDUCED_NEWTON_STEPS,
+        )
+        props = vehicle.to_controller(self.drag_coefficient_kgpm)
+        self.compiled = bool(compiled)
+        if self.compiled:
+            from maup_mj.compiled import CompiledController, CompiledReference, CompiledRotorPower
+
+            self.controller = CompiledController(props, gains, n, self.control_period_s)
+            self.reference = CompiledReference(n)
+            self._compiled_power = CompiledRotorPower(self.power_model, n)
+        else:
+            self.controller = CascadedPIDController(props, gains, n, self.control_period_s)
+            self.reference = WaypointReference(n)
+        self._yaw_ref = np.zeros(n)
+        self._thrust_command = np.zeros((n, vehicle.n_rotors))
+        self._induced_guess = np.zeros((n, vehicle.n_rotors))
+        self._qpos_buffer = np.zeros((n, 7))
+        self._qvel_buffer = np.zeros((n, 6))
+        self._hub_buffer = np.zeros((n, vehicle.n_rotors, 3))
+        self._thrust_buffer = np.zeros((n, vehicle.n_rotors))
+        self._physics_steps = 0
+        self._is_reset = False
+
+    def _build_chunks(
+        self, worlds_per_chunk: int, arena: object | None, camera_fovy_deg: float | None
+    ) -> list[_Chunk]:
+        power = self.config.power
+        chunks = []
+        first_world = 0
+        while first_world < self.n_worlds:
+            worlds = min(worlds_per_chunk, self.n_worlds - first_world)
+            # Each chunk's element names carry the batch-wide world index.
+            swarm = build_swarm(
+                worlds,
+                self.n_uavs,
+                power,
+                arena=arena,
+                camera_fovy_deg=camera_fovy_deg,
+                first_world=first_world,
+                total_worlds=self.n_worlds,
+            )
+            # A diverging state must surface as an error, not as a silent MuJoCo reset.
+            swarm.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+            if np.any(swarm.model.body_ipos[swarm.body_ids.ravel()] != 0.0):
+                raise ValueError("the vehicle's centre of mass must be at its body origin")
+            data = mujoco.MjData(swarm.model)
+            count = worlds * self.n_uavs
+            offset = first_world * self.n_uavs
+            rotors = swarm.actuator_ids.shape[-1]
+            force_index = swarm.body_ids.reshape(count, 1) * 6 + np.arange(3)
+            chunks.append(
+                _Chunk(
+                    swarm=swarm,
+                    data=data,
+                    drones=slice(offset, offset + count),
+                    qpos=_Field(data.qpos, swarm.qpos_index.reshape(count, 7)),
+                    qvel=_Field(data.qvel, swarm.qvel_index.reshape(count, 6)),
+                    ctrl=_Field(data.ctrl, swarm.actuator_ids.reshape(count, rotors)),
+                    act=_Field(data.act, swarm.act_index.reshape(count, rotors)),
+                    drag=_Field(data.xfrc_applied.reshape(-1), force_index),
+                    hub_velocity=_Field(
+                        data.sensordata, swarm.velocimeter_index.reshape(count, rotors, 3)
+                    ),
+                    thrust=_Field(
+                        data.sensordata, swarm.thrust_sensor_index.reshape(count, rotors)
+                    ),
+                    warnings=data.warning,
+                )
+            )
+            first_world += worlds
+        return chunks
+
+    # ----------------------------------------------------------------------------- accessors
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since the last reset [s]."""
+        return float(self.data.time)
+
+    @property
+    def datas(self) -> tuple[mujoco.MjData, ...]:
+        """The MjData of every physics chunk (worlds in order)."""
+        return tuple(chunk.data for chunk in self._chunks)
+
+    @property
+    def models(self) -> tuple[mujoco.MjModel, ...]:
+        """The MjModel of every physics chunk (paired with :attr:`datas`)."""
+        return tuple(chunk.model for chunk in self._chunks)
+
+    @property
+    def n_physics_models(self) -> int:
+        """Number of physics chunks."""
+        return len(self._chunks)
+
+    def positions_m(self) -> np.ndarray:
+        """Centre-of-mass positions of every drone, (B, M, 3) [m] (a copy)."""
+        qpos, _ = self._state()
+        return np.array(qpos[:, :3]).reshape(self.n_worlds, self.n_uavs, 3)
+
+    def velocities_mps(self) -> np.ndarray:
+        """World-frame velocities of every drone, (B, M, 3) [m/s] (a copy)."""
+        _, qvel = self._state()
+        return np.array(qvel[:, :3]).reshape(self.n_worlds, self.n_uavs, 3)
+
+    def _state(self) -> tuple[np.ndarray, np.ndarray]:
+        """qpos (N, 7) and qvel (N, 6) of every drone (live views of MjData when possible)."""
+        chunks = self._chunks
+        if len(chunks) == 1:
+            return chunks[0].qpos.read(), chunks[0].qvel.read()
+        qpos = np.concatenate([c.qpos.read() for c in chunks], out=self._qpos_buffer)
+        qvel = np.concatenate([c.qvel.read() for c in chunks], out=self._qvel_buffer)
+        return qpos, qvel
+
+    def _rotor_sensors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Hub velocities in the rotor frames (N, 4, 3) [m/s] and thrusts (N, 4) [N]."""
+        chunks = self._chunks
+        if len(chunks) == 1:
+            return chunks[0].hub_velocity.read(), chunks[0].thrust.read()
+        velocity = np.concatenate([c.hub_velocity.read() for c in chunks], out=self._hub_buffer)
+        thrust = np.concatenate([c.thrust.read() for c in chunks], out=self._thrust_buffer)
+        return velocity, thrust
+
+    # ---------------------------------------------------------------------------- protocol
+
+    def reset(self, start_xy_m: np.ndarray) -> np.ndarray:
+        """Place every drone at rest and level at (x, y, H), motors at the hover thrust.
+
+        The motor commands and the motor (actuator) states are set to m g / 4, the
+        controller integrators are zeroed and the references hold the start positions.
+
+        Args:
+            start_xy_m: Horizontal start positions, (B, M, 2) [m].
+
+        Returns:
+            Positions (B, M, 3) [m].
+        """
+        xy = np.asarray(start_xy_m, dtype=np.float64)
+        shape = (self.n_worlds, self.n_uavs, 2)
+        if xy.shape != shape or not np.all(np.isfinite(xy)):
+            raise ValueError(f"start_xy_m must be a finite array of shape {shape}, got {xy.shape}")
+        position = np.empty((self._n, 3))
+        position[:, :2] = xy.reshape(self._n, 2)
+        position[:, 2] = self.config.scenario.altitude_m
+        qpos = np.zeros((self._n, 7))
+        qpos[:, :3] = position
+        qpos[:, 3] = 1.0
+        hover = self.vehicle.hover_thrust_n
+        for chunk in self._chunks:
+            model, data = chunk.model, chunk.data
+            mujoco.mj_resetData(model, data)
+            chunk.qpos.write(qpos[chunk.drones])
+            chunk.qvel.write(0.0)
+            chunk.ctrl.write(hover)
+            chunk.act.write(hover)
+            data.xfrc_applied[:] = 0.0
+            mujoco.mj_forward(model, data)
+            chunk.warning_count = int(np.sum(chunk.warnings.number))
+        self.controller.reset()
+        self.reference.hold(position, 0.0)
+        self._induced_guess[:] = self.power_model.hover_induced_velocity_mps(hover)
+        if self.compiled:
+            self._compiled_power.induced_velocity_mps[:] = self._induced_guess
+        self._physics_steps = 0
+        self._is_reset = True
+        return position.reshape(self.n_worlds, self.n_uavs, 3)
+
+    def fly_slot(
+        self,
+        target_xy_m: np.ndarray,
+        active: np.ndarray,
+        *,
+        observer: Callable[[float], None] | None = None,
+        observer_period_s: float | None = None,
+    ) -> SlotResult:
+        """Fly one slot of tau seconds (see the module docstring).
+
+        Args:
+            target_xy_m: Horizontal waypoint of every drone, (B, M, 2) [m].
+            active: (B, M) bool; inactive drones hover where they are and report zeros.
+            observer: Optional callback, called with the simulated time [s] whenever it
+                reaches a positive multiple of ``observer_period_s`` since the reset (for
+                example to render a video frame of :attr:`data`). It must not change the
+                physics state.
+            observer_period_s: Observer period [s], an integer multiple of the physics
+                timestep; required with ``observer``.
+
+        Returns:
+            End positions and velocities, flight/hover energies and times, and the
+            diagnostics listed in :data:`EXTRA_KEYS`.
+
+        Raises:
+            ValueError: On bad arguments or before :meth:`reset`.
+            SimulationDivergedError: If the simulation diverges.
+        """
+        if not self._is_reset:
+            raise ValueError("call reset() before fly_slot()")
+        bm = (self.n_worlds, self.n_uavs)
+        target = np.asarray(target_xy_m, dtype=np.float64)
+        if target.shape != (*bm, 2) or not np.all(np.isfinite(target)):
+            raise ValueError(
+                f"target_xy_m must be a finite array of shape {(*bm, 2)}, got {target.shape}"
+            )
+        mask = np.asarray(active)
+        if mask.shape != bm or mask.dtype != np.bool_:
+            raise ValueError(
+                f"active must be a bool array of shape {bm}, got {mask.dtype} {mask.shape}"
+            )
+        observer_steps = self._observer_steps(observer, observer_period_s)
+
+        n = self._n
+        scenario = self.config.scenario
+        mask = mask.ravel()
+        t0 = self.time_s
+        self._check_warnings(t0, t0)
+        reference = self.reference
+        # Segments start where the reference is (the previous goal once it has arrived),
+        # not at the measured position, so the reference stays continuous and a waypoint
+        # equal to the previous one is a pure hold.
+        start = reference.sample(t0).position_m
+        goal = np.empty((n, 3))
+        goal[:, :2] = target.reshape(n, 2)
+        goal[:, 2] = scenario.altitude_m
+        goal[~mask] = start[~mask]
+        reference.plan(start, goal, t0, scenario.speed_mps, self.max_accel_mps2, mask)
+        if not mask.all():
+            reference.hold(start, t0, ~mask)
+        arrival = np.where(mask, reference.arrival_time_s, t0)
+
+        totals = self._run_slot(t0, arrival, observer, observer_steps)
+
+        qpos, qvel = self._state()
+        end_position = np.array(qpos[:, :3])
+        tracking = np.linalg.norm(end_position - goal, axis=1)
+        tau = scenario.slot_s
+        flight_time = np.clip(arrival - t0, 0.0, tau)
+        on = mask.astype(np.float64)
+        energy = totals["flight"] + totals["hover"]
+        extras = {
+            "energy_induced_j": totals["induced"],
+            "energy_profile_j": totals["profile"],
+            "energy_axial_j": totals["axial"],
+            "energy_unclamped_j": totals["induced"] + totals["profile"] + totals["axial"],
+            "energy_drag_j": totals["drag"],
+            "mean_power_w": energy / tau,
+            "peak_power_w": totals["peak_power"],
+            "peak_tilt_deg": np.degrees(totals["peak_tilt"]),
+            "saturation_time_s": totals["saturation"],
+            "tracking_error_m": tracking,
+            "waypoint_reached": (tracking <= WAYPOINT_TOLERANCE_M).astype(np.float64),
+            "vortex_ring_time_s": totals["vortex"],
+        }
+        return SlotResult(
+            position_m=end_position.reshape(*bm, 3),
+            velocity_mps=np.array(qvel[:, :3]).reshape(*bm, 3),
+            energy_flight_j=(totals["flight"] * on).reshape(bm),
+            energy_hover_j=(totals["hover"] * on).reshape(bm),
+            flight_time_s=(flight_time * on).reshape(bm),
+            hover_time_s=((tau - flight_time) * on).reshape(bm),
+            extras={key: (value * on).reshape(bm) for key, value in extras.items()},
+        )
+
+    def close(self) -> None:
+        """Nothing to release (MuJoCo frees its memory with the objects)."""
+
+    # ----------------------------------------------------------------------------- internals
+
+    def _observer_steps(
+        self, observer: Callable[[float], None] | None, period_s: float | None
+    ) -> int:
+        if observer is None:
+            if period_s is not None:
+                raise ValueError("observer_period_s was given without an observer")
+            return 0
+        if not callable(observer):
+            raise ValueError(f"observer must be callable, got {type(observer).__name__}")
+        if period_s is None:
+            raise ValueError("observer_period_s is required with an observer")
+        if not (isinstance(period_s, int | float) and math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"observer_period_s must be a finite number > 0 s, got {period_s!r}")
+        steps = _integer_ratio(float(period_s), self.timestep_s)
+        if steps is None:
+            raise ValueError(
+                f"observer_period_s = {period_s:g} s must be an integer multiple of the physics "
+                f"timestep {self.timestep_s:g} s"
+            )
+        return steps
+
+    def _mj_step(self, steps: int) -> None:
+        for model, data in self._stepping:
+            mujoco.mj_step(model, data, steps)
+        self._physics_steps += steps
+
+    def _step_physics(
+        self, steps: int, observer: Callable[[float], None] | None, observer_steps: int
+    ) -> None:
+        """``steps`` physics steps of every chunk, pausing for the observer at its multiples."""
+        if not observer_steps:
+            self._mj_step(steps)
+            return
+        remaining = steps
+        while remaining:
+            to_observer = observer_steps - self._physics_steps % observer_steps
+            chunk = min(remaining, to_observer)
+            self._mj_step(chunk)
+            remaining -= chunk
+            if chunk == to_observer:
+                observer(self.time_s)
+
+    def _write_controls(self, thrusts: np.ndarray, drag: np.ndarray) -> None:
+        for chunk in self._chunks:
+            rows = chunk.drones
+            chunk.ctrl.write(thrusts[rows])
+            chunk.drag.write(drag[rows])
+
+    def _run_slot(
+        self,
+        t0: float,
+        arrival: np.ndarray,
+        observer: Callable[[float], None] | None,
+        observer_steps: int,
+    ) -> dict[str, np.ndarray]:
+        """The hot loop: control, physics and power sampling for one slot."""
+        n = self._n
+        rotors = self.vehicle.n_rotors
+        drag_c = self.drag_coefficient_kgpm
+        wind = self.wind_mps
+        has_wind = bool(np.any(wind != 0.0))
+        period = self.control_period_s
+        k = self.physics_steps_per_control
+        substeps = k if self.power_every_physics_step else 1
+        sample_dt = period / substeps
+        steps_per_sample = k // substeps
+        controller = self.controller
+        reference = self.reference
+        compiled = self.compiled
+        if compiled:
+            power = self._compiled_power
+            power.reset_energy()
+        thrust_command = self._thrust_command
+        yaw_ref = self._yaw_ref
+
+        shaft_total = np.zeros(n)
+        flight = np.zeros(n)
+        induced = np.zeros((n, rotors))
+        profile = np.zeros((n, rotors))
+        axial = np.zeros((n, rotors))
+        drag_loss = np.zeros(n)
+        peak_power = np.zeros(n)
+        peak_tilt = np.zeros(n)
+        saturated_steps = np.zeros(n)
+        vortex_samples = np.zeros(n)
+        drag = np.zeros((n, 3))
+        previous_position = None
+        first_arrival, last_arrival = float(arrival.min()), float(arrival.max())
+
+        for step in range(self.control_steps_per_slot):
+            t = t0 + step * period
+            qpos, qvel = self._state()
+            self._check_state(qpos, qvel, t, t0)
+            position = qpos[:, :3]
+            if previous_position is not None:
+                # The drag force was constant over the period: its work is F . displacement.
+                drag_loss -= np.einsum("ni,ni->n", drag, position - previous_position)
+            previous_position = np.array(position)
+            velocity = qvel[:, :3]
+            if compiled:
+                controller.control_step(
+                    reference,
+                    t,
+                    position,
+                    velocity,
+                    qpos[:, 3:7],
+                    qvel[:, 3:6],
+                    yaw_ref,
+                    thrust_command,
+                )
+                tilt, saturated = controller.tilt_rad, controller.saturated
+            else:
+                state = DroneState(position, velocity, qpos[:, 3:7], qvel[:, 3:6])
+                out = controller(state, reference.sample(t), yaw_ref)
+                thrust_command[:] = out.thrusts_n
+                tilt, saturated = out.tilt_rad, out.saturated
+            if tilt.max() > 0.5 * math.pi:
+                self._raise_diverged(t, t0, int(np.argmax(tilt)), "tilted past 90 deg")
+            air = velocity - wind if has_wind else velocity
+            np.multiply(
+                air, (-drag_c * np.sqrt(np.einsum("ni,ni->n", air, air)))[:, None], out=drag
+            )
+            self._write_controls(thrust_command, drag)
+            np.maximum(peak_tilt, tilt, out=peak_tilt)
+            saturated_steps += saturated
+            # Fraction of this control period before the reference reaches the waypoint.
+            if t >= last_arrival:
+                in_flight = None
+            elif t + period <= first_arrival:
+                in_flight = 1.0
+            else:
+                in_flight = np.clip((arrival - t) * (1.0 / period), 0.0, 1.0)
+            wind_body = self._wind_in_body(qpos[:, 3:7]) if has_wind else None
+
+            for _ in range(substeps):
+                self._step_physics(steps_per_sample, observer, observer_steps)
+                hub, thrust = self._rotor_sensors()
+                if wind_body is not None:
+                    hub = hub - wind_body[:, None, :]
+                v_perp = hub[..., 2]
+                v_par = np.hypot(hub[..., 0], hub[..., 1])
+                if compiled:
+                    # Accumulates shaft energy and vortex-ring time itself (dt_s > 0).
+                    power.evaluate(thrust, v_perp, v_par, warm_start=True, dt_s=sample_dt)
+                    shaft = power.shaft_w
+                    induced += power.induced_w
+                    axial += power.axial_w
+                    profile += power.profile_w
+                else:
+                    terms = self.power_model.evaluate(
+                        thrust,
+                        v_perp,
+                        v_par,
+                        induced_guess_mps=self._induced_guess,
+                        check_inputs=False,
+                    )
+                    self._induced_guess = terms.induced_velocity_mps
+                    rotor = terms.induced_w + terms.axial_w
+                    rotor += terms.profile_w
+                    np.maximum(rotor, 0.0, out=rotor)
+                    shaft = rotor.sum(axis=1)
+                    shaft_total += shaft
+                    induced += terms.induced_w
+                    axial += terms.axial_w
+                    profile += terms.profile_w
+                    vortex_samples += terms.vortex_ring.any(axis=1)
+                if in_flight is not None:
+                    flight += shaft * in_flight
+                np.maximum(peak_power, shaft, out=peak_power)
+
+        t_end = t0 + self.control_steps_per_slot * period
+        qpos, qvel = self._state()
+        self._check_state(qpos, qvel, t_end, t0)
+        self._check_warnings(t_end, t0)
+        drag_loss -= np.einsum("ni,ni->n", drag, qpos[:, :3] - previous_position)
+        flight *= sample_dt
+        if compiled:
+            self._induced_guess[:] = power.induced_velocity_mps
+            energy = power.energy_j.copy()
+            vortex_time = power.vortex_ring_time_s.copy()
+        else:
+            energy = shaft_total * sample_dt
+            vortex_time = vortex_samples * sample_dt
+        # Split so that flight + hover == energy exactly and neither is negative.
+        hover = np.maximum(energy - flight, 0.0)
+        return {
+            "flight": energy - hover,
+            "hover": hover,
+            "induced": induced.sum(axis=1) * sample_dt,
+            "profile": profile.sum(axis=1) * sample_dt,
+            "axial": axial.sum(axis=1) * sample_dt,
+            "drag": drag_loss,
+            "peak_power": peak_power,
+            "peak_tilt": peak_tilt,
+            "saturation": saturated_steps * period,
+            "vortex": vortex_time,
+        }
+
+    def _wind_in_body(self, quaternion_wxyz: np.ndarray) -> np.ndarray:
+        """The wind vector in every drone's body frame, (N, 3) [m/s]."""
+        w = quaternion_wxyz[:, :1]
+        u = -quaternion_wxyz[:, 1:]  # conjugate: world -> body
+        wind = np.broadcast_to(self.wind_mps, u.shape)
+        cross = np.cross(u, wind)
+        return wind + 2.0 * (w * cross + np.cross(u, cross))
+
+    def _raise_diverged(self, t: float, t0: float, index: int, reason: str) -> None:
+        b, i = divmod(index, self.n_uavs)
+        name = drone_prefix(b, i, self.n_worlds)
+        raise SimulationDivergedError(
+            f"simulation diverged at t = {t:.3f} s (slot started at {t0:.3f} s): world {b}, "
+            f"drone {i} ({name!r}) {reason}"
+        )
+
+    def _check_state(self, qpos: np.ndarray, qvel: np.ndarray, t: float, t0: float) -> None:
+        """Raise if any drone has a non-finite position or velocity (one reduction if not)."""
+        if not math.isfinite(float(qpos.sum() + qvel.sum())):
+            bad = ~(np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1))
+            self._raise_diverged(
+                t, t0, int(np.argmax(bad)), "has a non-finite position or velocity"
+            )
+
+    def _check_warnings(self, t: float, t0: float) -> None:
+        """Raise if a MuJoCo warning counter grew (checked at each slot's start and end).
+
+        With MuJoCo's automatic reset disabled an unstable state stays non-finite, so the
+        per-control-period finiteness check catches divergence without this slower check.
+        """
+        for index, chunk in enumerate(self._chunks):
+            numbers = np.array(chunk.warnings.number)
+            count = int(numbers.sum())
+            if count != chunk.warning_count:
+                chunk.warning_count = count
+                kinds = [mujoco.mjtWarning(i).name for i in np.flatnonzero(numbers)]
+                first = chunk.drones.start // self.n_uavs
+                raise SimulationDivergedError(
+                    f"simulation diverged at t = {t:.3f} s (slot started at {t0:.3f} s): MuJoCo "
+                    f"warning(s) {kinds} (counts {numbers[numbers > 0].tolist()}) in physics "
+                    f"model {index} (worlds {first}..)"
+                )
+
+
+def _check_positive(name: str, value: object, unit: str) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not math.isfinite(value)
+        or value <= 0
+    ):
+        raise ValueError(f"{name} must be a finite number > 0 {unit}, got {value!r}")

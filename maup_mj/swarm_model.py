@@ -1,0 +1,326 @@
+"""Compose B independent worlds of M quadrotors into one MuJoCo model.
+
+Every drone is a copy of ``assets/quadrotor.xml`` attached with a name prefix:
+``drone_{i}/`` when there is one world, ``world_{b}/drone_{i}/`` otherwise, so every element
+of drone i (body, joint, sites, geoms, motors, sensors, camera) is found by that prefix and the
+agent id matches it. Drone geoms have ``contype = conaffinity = 0``: drones never touch each
+other or the arena, so worlds may overlap in space and still be independent.
+
+Composition uses :class:`mujoco.MjSpec` rather than ``dm_control.mjcf``. Measured on this
+machine (64 drones): dm_control's attach builds and compiles in 1.3 s and wraps every drone in
+an extra attachment-frame body (129 bodies), and it cannot express ``world_{b}/drone_{i}/``
+prefixes at all: identifiers may not contain "/" and a nested attachment would put the free
+joint in a non-top-level body, which MuJoCo rejects. MjSpec attaches into a frame (compiled
+away, 65 bodies) with any prefix, in 0.06 s. An arena built with ``dm_control.mjcf`` (such as
+:func:`maup_mj.scene.build_highway_arena`) is accepted and converted through its XML.
+
+The per-power-set yaw moment k_m = (P0 + Pi) / (Omega_h W), Omega_h = U_tip / R, is written
+into every motor gear, so the yaw reaction torque matches the power set's hover shaft power.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from maup_mj.params import PowerParams
+from maup_mj.vehicle import (
+    BODY_NAME,
+    CAMERA_NAME,
+    IMU_SITE,
+    JOINT_NAME,
+    N_ROTORS,
+    QUADROTOR_XML,
+    VehicleProperties,
+    motor_name,
+    motor_thrust_sensor_name,
+    read_vehicle,
+    rotor_site_name,
+    rotor_velocimeter_name,
+    yaw_moment_for_power,
+)
+
+MAX_DRONES = 4096
+"""Upper bound on n_worlds * n_uavs accepted by :func:`build_swarm`."""
+
+if TYPE_CHECKING:
+    from dm_control import mjcf
+
+_OPTION_FIELDS = ("timestep", "gravity", "density", "viscosity", "wind")
+
+
+def drone_prefix(world: int, drone: int, n_worlds: int) -> str:
+    """Name prefix of drone ``drone`` in world ``world`` ("drone_i/" or "world_b/drone_i/")."""
+    if n_worlds == 1:
+        return f"drone_{drone}/"
+    return f"world_{world}/drone_{drone}/"
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class SwarmModel:
+    """A compiled swarm and the index arrays to read and write it without per-drone loops.
+
+    Index arrays have leading shape (B, M) = (n_worlds, n_uavs); use them for fancy indexing
+    into the matching :class:`mujoco.MjData` arrays, e.g. ``data.qpos[swarm.qpos_index]`` is
+    (B, M, 7).
+
+    Attributes:
+        model: The compiled model.
+        spec: The spec it was compiled from (edit and recompile for variants).
+        n_worlds: B.
+        n_uavs: M.
+        prefixes: Name prefix of every drone, (B, M) tuple of tuples.
+        vehicle: Vehicle numbers read from the compiled model (drone 0 of world 0; every
+            drone is checked to be identical).
+        power: Power set whose k_m the motor gears carry.
+        body_ids: Vehicle body ids, (B, M).
+        qpos_index: qpos indices of each free joint (x, y, z, qw, qx, qy, qz), (B, M, 7).
+        qvel_index: qvel indices of each free joint (world linear, body angular), (B, M, 6).
+        actuator_ids: Motor ids, (B, M, 4).
+        act_index: Actuator-state (lagged thrust) indices, (B, M, 4).
+        thrust_site_ids: Rotor hub site ids, (B, M, 4).
+        camera_ids: Downward camera ids, (B, M).
+        velocimeter_index: sensordata indices of the rotor-hub velocimeters, (B, M, 4, 3).
+        thrust_sensor_index: sensordata indices of the motor actuatorfrc sensors, (B, M, 4).
+        gyro_index: sensordata indices of the IMU gyro, (B, M, 3).
+        accelerometer_index: sensordata indices of the IMU accelerometer, (B, M, 3).
+        quat_index: sensordata indices of the IMU framequat, (B, M, 4).
+    """
+
+    model: mujoco.MjModel
+    spec: mujoco.MjSpec
+    n_worlds: int
+    n_uavs: int
+    prefixes: tuple[tuple[str, ...], ...]
+    vehicle: VehicleProperties
+    power: PowerParams
+    body_ids: np.ndarray
+    qpos_index: np.ndarray
+    qvel_index: np.ndarray
+    actuator_ids: np.ndarray
+    act_index: np.ndarray
+    thrust_site_ids: np.ndarray
+    camera_ids: np.ndarray
+    velocimeter_index: np.ndarray
+    thrust_sensor_index: np.ndarray
+    gyro_index: np.ndarray
+    accelerometer_index: np.ndarray
+    quat_index: np.ndarray
+
+    @property
+    def n_drones(self) -> int:
+        """Total number of drones B M."""
+        return self.n_worlds * self.n_uavs
+
+
+def _check_count(name: str, value: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+
+
+def _arena_spec(arena: mjcf.RootElement | mujoco.MjSpec | None) -> mujoco.MjSpec:
+    if arena is None:
+        spec = mujoco.MjSpec()
+        spec.modelname = "maup_swarm"
+        spec.worldbody.add_geom(
+            name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.05]
+        )
+        spec.worldbody.add_light(name="sun", pos=[0.0, 0.0, 100.0], dir=[0.0, 0.0, -1.0])
+        return spec
+    if isinstance(arena, mujoco.MjSpec):
+        return arena.copy()
+    if hasattr(arena, "to_xml_string") and hasattr(arena, "get_assets"):
+        # A dm_control mjcf.RootElement (duck-typed: importing dm_control is not needed).
+        return mujoco.MjSpec.from_string(arena.to_xml_string(), assets=arena.get_assets())
+    raise ValueError(
+        f"arena must be a dm_control mjcf.RootElement, a mujoco.MjSpec or None, got "
+        f"{type(arena).__name__}"
+    )
+
+
+def _merge_options(parent: mujoco.MjSpec, drone: mujoco.MjSpec) -> None:
+    """Give the composed model the drone's physics options; refuse a conflicting arena."""
+    default = mujoco.MjSpec().option
+    for name in _OPTION_FIELDS:
+        arena_value = np.asarray(getattr(parent.option, name), dtype=np.float64)
+        drone_value = np.asarray(getattr(drone.option, name), dtype=np.float64)
+        default_value = np.asarray(getattr(default, name), dtype=np.float64)
+        if not np.allclose(arena_value, default_value) and not np.allclose(
+            arena_value, drone_value
+        ):
+            raise ValueError(
+                f"the arena sets option {name} = {arena_value.tolist()}, but the quadrotor "
+                f"model needs {drone_value.tolist()}; remove it from the arena"
+            )
+        setattr(parent.option, name, getattr(drone.option, name))
+
+
+def _drone_spec(power: PowerParams, camera_fovy_deg: float | None) -> tuple[mujoco.MjSpec, float]:
+    """The quadrotor spec with the power set's k_m in every gear (and the camera fovy)."""
+    spec = mujoco.MjSpec.from_file(str(QUADROTOR_XML))
+    for key in list(spec.keys):
+        spec.delete(key)
+    vehicle = read_vehicle(mujoco.MjModel.from_xml_path(str(QUADROTOR_XML)))
+    yaw_moment = yaw_moment_for_power(vehicle, power.hover_power_w, power.tip_speed_mps)
+    for i in range(N_ROTORS):
+        gear = np.array(spec.actuator(motor_name(i)).gear, dtype=np.float64)
+        gear[5] = vehicle.yaw_signs[i] * yaw_moment
+        spec.actuator(motor_name(i)).gear = gear
+    if camera_fovy_deg is not None:
+        if not (np.isfinite(camera_fovy_deg) and 0.0 < camera_fovy_deg < 180.0):
+            raise ValueError(f"camera_fovy_deg must be in (0, 180) deg, got {camera_fovy_deg!r}")
+        spec.camera(CAMERA_NAME).fovy = float(camera_fovy_deg)
+    # The free joint qpos is the body origin; keep it at the centre of mass.
+    spec.body(BODY_NAME).pos = [0.0, 0.0, 0.0]
+    return spec, yaw_moment
+
+
+def _ids(model: mujoco.MjModel, obj: mujoco.mjtObj, names: list[str]) -> np.ndarray:
+    ids = np.array([mujoco.mj_name2id(model, obj, name) for name in names], dtype=np.int64)
+    if np.any(ids < 0):
+        missing = [n for n, i in zip(names, ids, strict=True) if i < 0]
+        raise ValueError(f"composed model lacks {mujoco.mju_type2Str(obj)}s {missing[:5]}")
+    return ids
+
+
+def build_swarm(
+    n_worlds: int,
+    n_uavs: int,
+    power: PowerParams,
+    *,
+    arena: mjcf.RootElement | mujoco.MjSpec | None = None,
+    camera_fovy_deg: float | None = None,
+    spacing_m: float = 2.0,
+    first_world: int = 0,
+    total_worlds: int | None = None,
+) -> SwarmModel:
+    """Compose B worlds x M quadrotors (see the module docstring).
+
+    Args:
+        n_worlds: Number of independent worlds B >= 1.
+        n_uavs: Drones per world M >= 1.
+        power: Power set; its hover power sets the motors' yaw moment k_m.
+        arena: Static scenery: ``None`` (a ground plane and a light), a
+            ``dm_control.mjcf.RootElement`` or a :class:`mujoco.MjSpec` (copied, not changed).
+            It may not set physics options that conflict with the quadrotor's.
+        camera_fovy_deg: Vertical field of view of every downward camera [deg]; ``None``
+            keeps the MJCF value.
+        spacing_m: Spacing of the drones' initial grid positions [m] (the backend places
+            them on reset).
+        first_world: Index of this model's first world in a larger batch split over several
+            models (names use the batch-wide world index ``first_world + b``).
+        total_worlds: Worlds in that whole batch (default ``n_worlds``); the ``world_{b}/``
+            part of the prefixes is left out only when it is 1.
+
+    Returns:
+        The compiled swarm with its index arrays.
+
+    Raises:
+        ValueError: On bad counts, a bad field of view or a conflicting arena.
+    """
+    _check_count("n_worlds", n_worlds)
+    _check_count("n_uavs", n_uavs)
+    if total_worlds is None:
+        total_worlds = n_worlds
+    _check_count("total_worlds", total_worlds)
+    if (
+        isinstance(first_world, bool)
+        or not isinstance(first_world, int | np.integer)
+        or not 0 <= first_world <= total_worlds - n_worlds
+    ):
+        raise ValueError(
+            f"first_world = {first_world!r} must be an int in [0, total_worlds - n_worlds = "
+            f"{total_worlds - n_worlds}]"
+        )
+    if n_worlds * n_uavs > MAX_DRONES:
+        raise ValueError(
+            f"n_worlds * n_uavs = {n_worlds * n_uavs} exceeds the limit of {MAX_DRONES} drones"
+        )
+    if not isinstance(power, PowerParams):
+        raise ValueError(f"power must be a PowerParams, got {type(power).__name__}")
+    if not (np.isfinite(spacing_m) and spacing_m >= 0.0):
+        raise ValueError(f"spacing_m must be a finite number >= 0, got {spacing_m!r}")
+    n_worlds, n_uavs = int(n_worlds), int(n_uavs)
+
+    parent = _arena_spec(arena)
+    drone, yaw_moment = _drone_spec(power, camera_fovy_deg)
+    _merge_options(parent, drone)
+    parent.copy_during_attach = True
+    prefixes = tuple(
+        tuple(drone_prefix(first_world + b, i, int(total_worlds)) for i in range(n_uavs))
+        for b in range(n_worlds)
+    )
+    for b in range(n_worlds):
+        for i in range(n_uavs):
+            frame = parent.worldbody.add_frame(pos=[spacing_m * i, spacing_m * b, 1.0])
+            parent.attach(drone, prefix=prefixes[b][i], frame=frame)
+    model = parent.compile()
+
+    flat = [p for row in prefixes for p in row]
+    shape = (n_worlds, n_uavs)
+    body_ids = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [p + BODY_NAME for p in flat])
+    joint_ids = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, [p + JOINT_NAME for p in flat])
+    if np.any(model.jnt_type[joint_ids] != mujoco.mjtJoint.mjJNT_FREE):
+        raise ValueError("every drone must have a free joint named 'root'")
+    qpos_index = model.jnt_qposadr[joint_ids][:, None] + np.arange(7)
+    qvel_index = model.jnt_dofadr[joint_ids][:, None] + np.arange(6)
+
+    def per_rotor(obj: mujoco.mjtObj, name_of) -> np.ndarray:
+        names = [p + name_of(r) for p in flat for r in range(N_ROTORS)]
+        return _ids(model, obj, names).reshape(len(flat), N_ROTORS)
+
+    actuator_ids = per_rotor(mujoco.mjtObj.mjOBJ_ACTUATOR, motor_name)
+    act_index = model.actuator_actadr[actuator_ids]
+    thrust_site_ids = per_rotor(mujoco.mjtObj.mjOBJ_SITE, rotor_site_name)
+    velocimeters = per_rotor(mujoco.mjtObj.mjOBJ_SENSOR, rotor_velocimeter_name)
+    thrust_sensors = per_rotor(mujoco.mjtObj.mjOBJ_SENSOR, motor_thrust_sensor_name)
+    camera_ids = _ids(model, mujoco.mjtObj.mjOBJ_CAMERA, [p + CAMERA_NAME for p in flat])
+
+    def sensor_block(names: list[str], dim: int) -> np.ndarray:
+        ids = _ids(model, mujoco.mjtObj.mjOBJ_SENSOR, names)
+        if np.any(model.sensor_dim[ids] != dim):
+            raise ValueError(f"sensors {names[:2]}... must have dimension {dim}")
+        return model.sensor_adr[ids][..., None] + np.arange(dim)
+
+    imu = f"{IMU_SITE}_"
+    vehicle = read_vehicle(model, flat[0])
+    for prefix in flat[1:]:
+        if read_vehicle(model, prefix) != vehicle:
+            raise ValueError(f"drone {prefix!r} differs from drone {flat[0]!r}")
+    if not np.isclose(vehicle.yaw_moment_m, yaw_moment, rtol=1e-12):
+        raise ValueError(f"k_m {vehicle.yaw_moment_m} in the model, expected {yaw_moment}")
+
+    return SwarmModel(
+        model=model,
+        spec=parent,
+        n_worlds=n_worlds,
+        n_uavs=n_uavs,
+        prefixes=prefixes,
+        vehicle=vehicle,
+        power=power,
+        body_ids=_readonly(body_ids.reshape(shape)),
+        qpos_index=_readonly(qpos_index.reshape(*shape, 7)),
+        qvel_index=_readonly(qvel_index.reshape(*shape, 6)),
+        actuator_ids=_readonly(actuator_ids.reshape(*shape, N_ROTORS)),
+        act_index=_readonly(act_index.reshape(*shape, N_ROTORS)),
+        thrust_site_ids=_readonly(thrust_site_ids.reshape(*shape, N_ROTORS)),
+        camera_ids=_readonly(camera_ids.reshape(shape)),
+        velocimeter_index=_readonly(
+            (model.sensor_adr[velocimeters][..., None] + np.arange(3)).reshape(*shape, N_ROTORS, 3)
+        ),
+        thrust_sensor_index=_readonly(model.sensor_adr[thrust_sensors].reshape(*shape, N_ROTORS)),
+        gyro_index=_readonly(sensor_block([p + imu + "gyro" for p in flat], 3).reshape(*shape, 3)),
+        accelerometer_index=_readonly(
+            sensor_block([p + imu + "accelerometer" for p in flat], 3).reshape(*shape, 3)
+        ),
+        quat_index=_readonly(sensor_block([p + imu + "quat" for p in flat], 4).reshape(*shape, 4)),
+    )

@@ -1,0 +1,422 @@
+"""The MuJoCo physics stack: swarm composition, the slot backend and its energy accounting."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from maup_mj.controllers.gains import AttitudeGains, ControllerGains
+
+from maup_mj.energy import slot_energy_j
+from maup_mj.mujoco_backend import EXTRA_KEYS, MujocoBackend, SimulationDivergedError
+from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig, PowerParams
+from maup_mj.rotor_power import RotorPowerModel
+from maup_mj.swarm_model import build_swarm, drone_prefix
+from maup_mj.vehicle import yaw_moment_for_power
+
+ONE_UAV = MAUPConfig().with_scenario(n_uavs=1)
+TWO_UAVS = MAUPConfig()
+
+
+def _start(backend: MujocoBackend, xy: list[list[float]] | None = None) -> np.ndarray:
+    if xy is None:
+        xy = [[100.0 + 50.0 * i, 100.0] for i in range(backend.n_uavs)]
+    start = np.broadcast_to(np.array(xy), (backend.n_worlds, backend.n_uavs, 2))
+    return backend.reset(np.array(start))
+
+
+def _all(backend: MujocoBackend) -> np.ndarray:
+    return np.ones((backend.n_worlds, backend.n_uavs), dtype=bool)
+
+
+# ------------------------------------------------------------------------------ composition
+
+
+@pytest.mark.parametrize(("n_worlds", "n_uavs"), [(1, 3), (2, 2)])
+def test_every_swarm_element_has_a_drone_prefix(n_worlds: int, n_uavs: int) -> None:
+    swarm = build_swarm(n_worlds, n_uavs, PAPER_POWER)
+    model = swarm.model
+    prefixes = [drone_prefix(b, i, n_worlds) for b in range(n_worlds) for i in range(n_uavs)]
+    assert [p for row in swarm.prefixes for p in row] == prefixes
+    if n_worlds == 1:
+        assert prefixes[0] == "drone_0/"
+    else:
+        assert prefixes[-1] == f"world_{n_worlds - 1}/drone_{n_uavs - 1}/"
+    for obj, count, first in (
+        (mujoco.mjtObj.mjOBJ_BODY, model.nbody, 1),
+        (mujoco.mjtObj.mjOBJ_JOINT, model.njnt, 0),
+        (mujoco.mjtObj.mjOBJ_SITE, model.nsite, 0),
+        (mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu, 0),
+        (mujoco.mjtObj.mjOBJ_SENSOR, model.nsensor, 0),
+        (mujoco.mjtObj.mjOBJ_CAMERA, model.ncam, 0),
+    ):
+        names = [mujoco.mj_id2name(model, obj, i) for i in range(first, count)]
+        assert all(name and name.startswith(tuple(prefixes)) for name in names), names
+        per_drone = [sum(name.startswith(p) for name in names) for p in prefixes]
+        assert len(set(per_drone)) == 1  # every drone owns the same elements
+    geom_names = [model.geom(i).name for i in range(model.ngeom)]
+    drone_geoms = [i for i, name in enumerate(geom_names) if name.startswith(tuple(prefixes))]
+    assert len(drone_geoms) == model.ngeom - 1  # all but the ground plane
+    assert np.all(model.geom_contype[drone_geoms] == 0)
+    assert np.all(model.geom_conaffinity[drone_geoms] == 0)
+
+
+def test_index_arrays_address_each_drone() -> None:
+    swarm = build_swarm(2, 2, PAPER_POWER)
+    model = swarm.model
+    data = mujoco.MjData(model)
+    data.qpos[swarm.qpos_index[1, 0, 2]] = 7.0
+    mujoco.mj_forward(model, data)
+    assert data.xpos[swarm.body_ids[1, 0], 2] == pytest.approx(7.0)
+    assert model.sensor(
+        int(np.flatnonzero(model.sensor_adr == swarm.velocimeter_index[1, 1, 3, 0])[0])
+    ).name == ("world_1/drone_1/rotor_vel_3")
+    assert model.actuator(int(swarm.actuator_ids[0, 1, 2])).name == "world_0/drone_1/motor_2"
+    assert swarm.qvel_index.shape == (2, 2, 6)
+    assert swarm.velocimeter_index.shape == (2, 2, 4, 3)
+
+
+@pytest.mark.parametrize("power", [PAPER_POWER, ZENG_POWER], ids=["paper", "zeng"])
+def test_composed_numbers_match_params(power: PowerParams) -> None:
+    swarm = build_swarm(1, 2, power, camera_fovy_deg=55.0)
+    vehicle = swarm.vehicle
+    assert vehicle.weight_n == pytest.approx(power.weight_n, rel=1e-9)
+    assert vehicle.rotor_disc_area_m2 == pytest.approx(power.rotor_disc_area_m2, rel=1e-3)
+    expected_km = power.hover_power_w / (
+        power.tip_speed_mps / vehicle.rotor_radius_m * vehicle.weight_n
+    )
+    assert vehicle.yaw_moment_m == pytest.approx(expected_km, rel=1e-12)
+    assert expected_km == pytest.approx({"paper": 0.0206, "zeng": 0.0140}[power.name], abs=1e-4)
+    assert vehicle.yaw_moment_m == pytest.approx(
+        yaw_moment_for_power(vehicle, power.hover_power_w, power.tip_speed_mps)
+    )
+    np.testing.assert_array_equal(swarm.model.cam_fovy[swarm.camera_ids], 55.0)
+    assert swarm.model.opt.timestep == pytest.approx(0.002)
+    assert swarm.model.opt.density == 0.0
+
+
+def test_dm_control_arena_is_accepted_and_conflicts_refused() -> None:
+    from dm_control import mjcf
+
+    arena = mjcf.RootElement(model="arena")
+    arena.worldbody.add("geom", name="floor", type="plane", size=[10, 10, 0.1])
+    swarm = build_swarm(1, 2, PAPER_POWER, arena=arena)
+    assert swarm.model.geom("floor").id >= 0
+    assert swarm.model.opt.gravity[2] == pytest.approx(-9.80665)
+    arena.option.timestep = 0.01
+    with pytest.raises(ValueError, match="timestep"):
+        build_swarm(1, 2, PAPER_POWER, arena=arena)
+
+
+def test_bad_composition_arguments() -> None:
+    with pytest.raises(ValueError, match="n_worlds"):
+        build_swarm(0, 2, PAPER_POWER)
+    with pytest.raises(ValueError, match="n_uavs"):
+        build_swarm(1, 2.0, PAPER_POWER)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="camera_fovy_deg"):
+        build_swarm(1, 1, PAPER_POWER, camera_fovy_deg=180.0)
+    with pytest.raises(ValueError, match="arena"):
+        build_swarm(1, 1, PAPER_POWER, arena="highway")  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------------------- backend
+
+
+@pytest.fixture(scope="module")
+def hover_run() -> tuple[MujocoBackend, list, np.ndarray]:
+    backend = MujocoBackend(TWO_UAVS)
+    start = _start(backend)
+    thrust_sums = []
+
+    def record(_: float) -> None:
+        data = backend.data
+        thrust_sums.append(data.actuator_force.reshape(2, 4).sum(axis=1))
+
+    results = [
+        backend.fly_slot(start[..., :2], _all(backend), observer=record, observer_period_s=0.1)
+        for _ in range(5)
+    ]
+    return backend, results, np.array(thrust_sums)
+
+
+def test_hover_holds_position_for_20_s(hover_run) -> None:
+    backend, results, thrust_sums = hover_run
+    start = np.array([[[100.0, 100.0, 50.0], [150.0, 100.0, 50.0]]])
+    assert backend.time_s == pytest.approx(20.0)
+    for result in results:
+        np.testing.assert_allclose(result.position_m, start, atol=0.05)
+        assert np.all(result.extras["peak_tilt_deg"] < 0.5)
+        assert np.all(result.flight_time_s == 0.0)
+        np.testing.assert_allclose(result.hover_time_s, 4.0)
+    assert thrust_sums.shape == (200, 2)
+    np.testing.assert_allclose(thrust_sums, backend.vehicle.weight_n, rtol=1e-3)
+
+
+def test_hover_power_is_p0_plus_pi(hover_run) -> None:
+    _, results, _ = hover_run
+    for result in results:
+        np.testing.assert_allclose(
+            result.energy_hover_j / 4.0, PAPER_POWER.hover_power_w, rtol=1e-3
+        )
+        np.testing.assert_allclose(
+            result.extras["mean_power_w"], PAPER_POWER.hover_power_w, rtol=1e-3
+        )
+        assert np.all(result.energy_flight_j == 0.0)
+        assert set(result.extras) == set(EXTRA_KEYS)
+        for value in result.extras.values():
+            assert value.shape == (1, 2)
+
+
+def test_observer_runs_on_its_own_clock() -> None:
+    backend = MujocoBackend(ONE_UAV)
+    start = _start(backend)
+    times: list[float] = []
+    backend.fly_slot(start[..., :2], _all(backend), observer=times.append, observer_period_s=0.04)
+    np.testing.assert_allclose(times, 0.04 * np.arange(1, 101), atol=1e-9)
+    with pytest.raises(ValueError, match="integer multiple"):
+        backend.fly_slot(
+            start[..., :2], _all(backend), observer=times.append, observer_period_s=0.003
+        )
+    with pytest.raises(ValueError, match="observer_period_s is required"):
+        backend.fly_slot(start[..., :2], _all(backend), observer=times.append)
+
+
+@pytest.fixture(scope="module")
+def hop_40m() -> tuple[MujocoBackend, object]:
+    backend = MujocoBackend(ONE_UAV)
+    start = _start(backend)
+    target = start[..., :2] + np.array([40.0, 0.0])
+    return backend, backend.fly_slot(target, _all(backend))
+
+
+def test_40m_hop_reaches_the_waypoint_in_one_slot(hop_40m) -> None:
+    _, result = hop_40m
+    assert result.extras["waypoint_reached"][0, 0] == 1.0
+    assert result.extras["tracking_error_m"][0, 0] < 0.5
+    assert result.flight_time_s[0, 0] == pytest.approx(4.0)  # triangle profile 2 sqrt(d / a)
+    # Accelerating at 10 m/s^2 needs about 45 deg of tilt.
+    assert 40.0 < result.extras["peak_tilt_deg"][0, 0] < 60.0
+
+
+def test_40m_hop_energy_against_the_kinematic_model(hop_40m) -> None:
+    _, result = hop_40m
+    flight, hover = slot_energy_j(40.0, 20.0, 4.0, PAPER_POWER)
+    kinematic = float(flight + hover)
+    physical = float(result.energy_j[0, 0])
+    ratio = physical / kinematic
+    print(f"40 m hop: physics {physical:.1f} J, eq. 5 {kinematic:.1f} J, ratio {ratio:.3f}")
+    # Measured 1.108: most of the 408 J of kinetic energy comes back while braking (the
+    # tilted-back disc takes power from the air), so the ratio stays near the eq. 5 value.
+    assert 1.0 < ratio < 1.3
+    terms = result.extras
+    total = terms["energy_induced_j"] + terms["energy_profile_j"] + terms["energy_axial_j"]
+    np.testing.assert_allclose(terms["energy_unclamped_j"], total)
+    # Clamping drops only negative rotor powers, so it can only raise the energy.
+    assert np.all(result.energy_j >= terms["energy_unclamped_j"] - 1e-9)
+
+
+def test_warm_started_induced_velocity_matches_a_cold_solve(hop_40m) -> None:
+    backend, _ = hop_40m
+    hub, thrust = backend._rotor_sensors()
+    cold = RotorPowerModel.from_params(
+        PAPER_POWER, hover_thrust_n=backend.vehicle.hover_thrust_n, newton_steps=50
+    ).induced_velocity_mps(thrust, hub[..., 2], np.hypot(hub[..., 0], hub[..., 1]))
+    # One warm-started Newton step per sample (INDUCED_NEWTON_STEPS) tracks the root to 1e-4.
+    np.testing.assert_allclose(backend._induced_guess, cold, rtol=1e-3)
+
+
+def test_energy_audit_thrust_work_equals_mechanical_energy_plus_drag() -> None:
+    """Integral of sum_i T_i V_perp,i = delta (kinetic + potential) + drag loss, within 1 %."""
+    backend = MujocoBackend(ONE_UAV)
+    _start(backend)
+    # Start 10 m below the scenario altitude: the slot is a 30 m hop with a 10 m climb.
+    data, swarm = backend.data, backend.swarm
+    data.qpos[swarm.qpos_index[0, 0, 2]] = 40.0
+    mujoco.mj_forward(backend.model, data)
+    backend.reference.hold(np.array([[100.0, 100.0, 40.0]]), 0.0)
+    result = backend.fly_slot(np.array([[[130.0, 100.0]]]), _all(backend))
+    vehicle = backend.vehicle
+    qvel = data.qvel[swarm.qvel_index[0, 0]]
+    kinetic = (
+        0.5 * vehicle.mass_kg * qvel[:3] @ qvel[:3]
+        + 0.5 * (np.array(vehicle.inertia_kgm2) * qvel[3:]) @ qvel[3:]
+    )
+    potential = vehicle.weight_n * (data.qpos[swarm.qpos_index[0, 0, 2]] - 40.0)
+    drag = result.extras["energy_drag_j"][0, 0]
+    thrust_work = result.extras["energy_axial_j"][0, 0]
+    expected = kinetic + potential + drag
+    print(f"audit: thrust work {thrust_work:.2f} J, dE + drag {expected:.2f} J")
+    assert potential > 190.0 and drag > 40.0
+    assert thrust_work == pytest.approx(expected, rel=0.01)
+
+
+def test_power_sampling_rate_does_not_matter() -> None:
+    """Once per control period (the default) vs after every physics step."""
+    energies = []
+    for every_step in (False, True):
+        backend = MujocoBackend(ONE_UAV, power_every_physics_step=every_step)
+        start = _start(backend)
+        energies.append(
+            backend.fly_slot(start[..., :2] + np.array([30.0, 0.0]), _all(backend)).energy_j
+        )
+    np.testing.assert_allclose(energies[0], energies[1], rtol=1e-4)
+
+
+def test_same_inputs_give_identical_trajectories() -> None:
+    runs = []
+    for _ in range(2):
+        backend = MujocoBackend(TWO_UAVS, 2)
+        start = _start(backend)
+        result = backend.fly_slot(start[..., :2] + np.array([25.0, -10.0]), np.ones((2, 2), bool))
+        runs.append((result, np.array(backend.data.qpos), np.array(backend.data.act)))
+    (first, qpos_a, act_a), (second, qpos_b, act_b) = runs
+    np.testing.assert_array_equal(qpos_a, qpos_b)
+    np.testing.assert_array_equal(act_a, act_b)
+    np.testing.assert_array_equal(first.energy_j, second.energy_j)
+    for key in EXTRA_KEYS:
+        np.testing.assert_array_equal(first.extras[key], second.extras[key])
+
+
+def test_physics_chunks_equal_one_model() -> None:
+    results = []
+    for per_model in (2, None):
+        backend = MujocoBackend(TWO_UAVS, 3, drones_per_model=per_model)
+        assert backend.n_physics_models == (3 if per_model else 1)
+        start = _start(backend)
+        target = start[..., :2] + np.array([[[20.0, 0.0]], [[0.0, 15.0]], [[-5.0, 5.0]]])
+        results.append(backend.fly_slot(target, np.ones((3, 2), bool)))
+    np.testing.assert_allclose(results[0].position_m, results[1].position_m, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(results[0].energy_j, results[1].energy_j, rtol=1e-12)
+    chunked = MujocoBackend(TWO_UAVS, 3, drones_per_model=2)
+    # Names carry the batch-wide world index in every chunk.
+    last = chunked.models[2]
+    assert last.body(int(chunked._chunks[2].swarm.body_ids[0, 1])).name == (
+        "world_2/drone_1/quadrotor"
+    )
+
+
+def test_compiled_hot_path_equals_numpy_reference() -> None:
+    """The numba kernels (default) and the NumPy classes fly the same slots."""
+    results = []
+    for compiled in (True, False):
+        backend = MujocoBackend(TWO_UAVS, 2, compiled=compiled)
+        start = _start(backend)
+        target = start[..., :2] + np.array(
+            [[[30.0, 10.0], [-12.0, 0.0]], [[0.0, 0.0], [5.0, 25.0]]]
+        )
+        results.append(backend.fly_slot(target, np.array([[True, True], [False, True]])))
+    fast, reference = results
+    np.testing.assert_allclose(fast.position_m, reference.position_m, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.energy_flight_j, reference.energy_flight_j, rtol=1e-9)
+    np.testing.assert_allclose(fast.energy_hover_j, reference.energy_hover_j, rtol=1e-9)
+    for key in EXTRA_KEYS:
+        np.testing.assert_allclose(fast.extras[key], reference.extras[key], rtol=1e-9, atol=1e-9)
+
+
+def test_inactive_uavs_hover_and_report_zeros() -> None:
+    backend = MujocoBackend(TWO_UAVS)
+    start = _start(backend)
+    active = np.array([[True, False]])
+    result = backend.fly_slot(start[..., :2] + np.array([20.0, 0.0]), active)
+    np.testing.assert_allclose(result.position_m[0, 1], start[0, 1], atol=0.05)
+    assert result.position_m[0, 0, 0] == pytest.approx(start[0, 0, 0] + 20.0, abs=0.5)
+    assert result.energy_j[0, 1] == 0.0 and result.flight_time_s[0, 1] == 0.0
+    assert result.hover_time_s[0, 1] == 0.0
+    assert all(value[0, 1] == 0.0 for value in result.extras.values())
+    assert result.energy_j[0, 0] > 0.0
+
+
+def test_wind_costs_power_and_is_held_against() -> None:
+    calm = MujocoBackend(ONE_UAV)
+    windy = MujocoBackend(ONE_UAV, wind_mps=(6.0, 0.0, 0.0))
+    for backend in (calm, windy):
+        _start(backend)
+        backend.fly_slot(np.array([[[100.0, 100.0]]]), _all(backend))  # settle
+    calm_result = calm.fly_slot(np.array([[[100.0, 100.0]]]), _all(calm))
+    windy_result = windy.fly_slot(np.array([[[100.0, 100.0]]]), _all(windy))
+    np.testing.assert_allclose(windy_result.position_m[0, 0], [100.0, 100.0, 50.0], atol=0.1)
+    drag = 0.5 * 1.225 * PAPER_POWER.flat_plate_area_m2 * 36.0
+    tilt = math.degrees(math.atan2(drag, windy.vehicle.weight_n))
+    assert windy_result.extras["peak_tilt_deg"][0, 0] == pytest.approx(tilt, abs=0.2)
+    # Holding station in wind is forward flight through the air: less power than hover.
+    assert windy_result.energy_j[0, 0] < calm_result.energy_j[0, 0]
+
+
+# ------------------------------------------------------------------------------ divergence
+
+
+def test_non_finite_state_raises() -> None:
+    backend = MujocoBackend(TWO_UAVS)
+    start = _start(backend)
+    backend.data.qvel[backend.swarm.qvel_index[0, 1, 0]] = np.nan
+    with pytest.raises(SimulationDivergedError, match=r"world 0, drone 1 \('drone_1/'\)"):
+        backend.fly_slot(start[..., :2], _all(backend))
+
+
+def test_unstable_attitude_loop_raises() -> None:
+    gains = ControllerGains(
+        attitude=AttitudeGains(kp_roll_pitch_per_s=200.0, max_rate_roll_pitch_radps=100.0)
+    )
+    backend = MujocoBackend(ONE_UAV, gains=gains)
+    start = _start(backend)
+    with pytest.raises(SimulationDivergedError, match="tilted past 90 deg") as error:
+        backend.fly_slot(start[..., :2] + np.array([10.0, 0.0]), _all(backend))
+    assert isinstance(error.value, RuntimeError)
+    assert "slot started at 0.000 s" in str(error.value)
+
+
+def test_mujoco_warning_raises() -> None:
+    backend = MujocoBackend(ONE_UAV)
+    start = _start(backend)
+    backend.data.ctrl[0] = np.nan  # MuJoCo zeroes a bad control and counts a warning
+    mujoco.mj_step(backend.model, backend.data)
+    with pytest.raises(SimulationDivergedError, match="mjWARN_BADCTRL"):
+        backend.fly_slot(start[..., :2], _all(backend))
+
+
+# ---------------------------------------------------------------------------- bad arguments
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (
+            {"control_hz": 300.0},
+            r"0.00333333 s must be an integer multiple of the physics timestep 0.002 s",
+        ),
+        ({"control_hz": 1000.0}, "integer multiple of the physics timestep"),
+        ({"control_hz": 0.0}, "control_hz"),
+        (
+            {"control_hz": 500.0 / 3.0},
+            "slot duration 4 s must be an integer multiple of the control period 0.006 s",
+        ),
+        ({"max_accel_mps2": -1.0}, "max_accel_mps2"),
+        ({"rotor_speed_mode": "variable"}, "rotor_speed_mode"),
+        ({"wind_mps": (1.0, 2.0)}, "wind_mps"),
+        ({"gains": "fast"}, "gains"),
+        ({"drones_per_model": 0}, "drones_per_model"),
+        ({"n_worlds": 0}, "n_worlds"),
+    ],
+)
+def test_bad_construction_arguments(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        MujocoBackend(TWO_UAVS, **kwargs)
+
+
+def test_bad_slot_arguments() -> None:
+    backend = MujocoBackend(TWO_UAVS)
+    with pytest.raises(ValueError, match="reset"):
+        backend.fly_slot(np.zeros((1, 2, 2)), _all(backend))
+    with pytest.raises(ValueError, match="start_xy_m"):
+        backend.reset(np.zeros((1, 3, 2)))
+    start = _start(backend)
+    with pytest.raises(ValueError, match="target_xy_m"):
+        backend.fly_slot(np.zeros((2, 2)), _all(backend))
+    with pytest.raises(ValueError, match="target_xy_m"):
+        backend.fly_slot(np.full((1, 2, 2), np.nan), _all(backend))
+    with pytest.raises(ValueError, match="active"):
+        backend.fly_slot(start[..., :2], np.ones((1, 2)))
+    with pytest.raises(ValueError, match="observer_period_s was given"):
+        backend.fly_slot(start[..., :2], _all(backend), observer_period_s=0.04)
