@@ -21,6 +21,7 @@ _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.train.size", "add_size_command"),
     ("maup_mj.video", "add_render_command"),
     ("maup_mj.bench", "add_bench_command"),
+    ("maup_mj.distributed.sweep", "add_sweep_command"),
 )
 """Subcommands registered by the modules that implement them: (module, register function)."""
 

@@ -83,7 +83,7 @@ def run_demo(args: argparse.Namespace) -> int:
     )
     baselines: dict[str, dict[str, Any]] = {}
     if not args.no_baselines:
-        for name in BASELINES:
+        for name in (b for b in BASELINES if b != policy_name):
             baselines[name] = evaluate(
                 load_policy(name, config), config, "mujoco", 1, args.seed, progress=True
             )

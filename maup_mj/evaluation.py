@@ -40,7 +40,8 @@ def evaluate(
         ``bound_j`` (lower bound for the same setting, all UAVs) [J], ``ratio``,
         ``kinematic_energy_j`` (eq. 5 applied to the distances actually commanded) [J],
         ``episodes``, ``out_of_area`` (count over all episodes), ``slots_flown`` (mean per
-        UAV), energy terms, monitoring metrics when a monitor is given, and ``settings``.
+        UAV), ``ratio_per_slot`` (energy per UAV-slot flown over the best slot energy, which
+        departures cannot flatter), energy terms, monitoring metrics when a monitor is given, and ``settings``.
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes = {episodes!r} must be an integer >= 1")
@@ -108,6 +109,13 @@ def evaluate(
         "episodes": episodes,
         "out_of_area": out_of_area,
         "slots_flown": slots_flown / (episodes * scenario.n_uavs),
+        # Energy per UAV-slot actually flown over the best slot energy: unlike ``ratio`` it
+        # does not drop when UAVs leave the area early (and stop spending energy).
+        "ratio_per_slot": float(
+            all_energy.sum()
+            / max(slots_flown, 1.0)
+            / (bound / (scenario.n_uavs * scenario.n_slots))
+        ),
         "energy_terms_j": {k: v / episodes for k, v in sorted(totals.items())},
         "per_episode_energy_j": [float(e) for e in all_energy],
         "seed": seed,
