@@ -12,7 +12,13 @@ import sys
 import time
 from collections.abc import Sequence
 
-from maup_mj.cli_common import add_scenario_arguments, config_from_args, print_json
+from maup_mj.cli_common import (
+    add_energy_model_argument,
+    add_scenario_arguments,
+    config_from_args,
+    energy_model_kwargs,
+    print_json,
+)
 from maup_mj.registry import load_policy, policy_names
 
 _COMMANDS: tuple[tuple[str, str], ...] = (
@@ -20,6 +26,7 @@ _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.train.trainer", "add_train_command"),
     ("maup_mj.train.size", "add_size_command"),
     ("maup_mj.video", "add_render_command"),
+    ("maup_mj.validation", "add_validate_energy_command"),
     ("maup_mj.bench", "add_bench_command"),
     ("maup_mj.distributed.sweep", "add_sweep_command"),
 )
@@ -58,19 +65,21 @@ def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
         help="skip the traffic-monitoring metrics (vehicles_seen, road_coverage of the camera footprints)",
     )
     add_scenario_arguments(parser)
+    add_energy_model_argument(parser)
     parser.set_defaults(func=_run_eval)
 
 
 def _run_eval(args: argparse.Namespace) -> int:
     config = config_from_args(args, policy=args.policy)
     policy = load_policy(args.policy, config)
+    backend_kwargs = energy_model_kwargs(args, config)
     from maup_mj.evaluation import evaluate, traffic_monitor
 
     started = time.perf_counter()
     monitor = None if args.no_monitor else traffic_monitor(config.scenario, args.seed)
     result = evaluate(
         policy, config, args.backend, args.episodes, args.seed, monitor=monitor,
-        progress=not args.json,
+        backend_kwargs=backend_kwargs, progress=not args.json,
     )  # fmt: skip
     result["wall_s"] = time.perf_counter() - started
     if args.json:

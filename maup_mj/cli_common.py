@@ -90,3 +90,25 @@ def print_json(obj: Any) -> None:
     """Print one JSON object on stdout."""
     json.dump(obj, sys.stdout, indent=2, sort_keys=False)
     sys.stdout.write("\n")
+
+
+def add_energy_model_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--energy-model`` (slot energy of the kinematic backend)."""
+    parser.add_argument(
+        "--energy-model",
+        choices=["kinematic", "calibrated"],
+        default="kinematic",
+        help="slot energy of the kinematic backend: 'kinematic' (the paper's eq. 5) or "
+        "'calibrated' (surrogate fitted to the MuJoCo stack by `maup-mj validate-energy`)",
+    )
+
+
+def energy_model_kwargs(args: argparse.Namespace, config: MAUPConfig) -> dict[str, Any]:
+    """Backend keyword arguments for ``--energy-model`` ({} on the MuJoCo backend)."""
+    if args.energy_model == "kinematic":
+        return {}
+    if getattr(args, "backend", "kinematic") != "kinematic":
+        raise ValueError("--energy-model calibrated applies to --backend kinematic only")
+    from maup_mj.surrogate import energy_model_backend_kwargs
+
+    return energy_model_backend_kwargs(args.energy_model, config.power.name)

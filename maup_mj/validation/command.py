@@ -1,0 +1,116 @@
+"""The ``maup-mj validate-energy`` subcommand."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from maup_mj.params import POWER_SETS
+from maup_mj.rotor_power import ROTOR_SPEED_MODES
+
+DEFAULT_OUT = Path("reports/energy-validation")
+
+
+def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``maup-mj validate-energy``."""
+    parser = subparsers.add_parser(
+        "validate-energy",
+        help="measure slot energy on the MuJoCo stack against the kinematic model (E1-E5) and "
+        "fit the calibrated surrogate; writes a Markdown report, PNGs and CSVs",
+        description=(
+            "Energy validation (DESIGN.md section 2): E1 hover, E2 steady level flight 0-30 m/s, "
+            "E3 the paper's 4 s slots (hops d 0-40 m at V 10-30 m/s, a_max 10 and 15 m/s^2), E4 "
+            "continuous flight through waypoints, E5 sensitivity to motor lag, gains and wind; fits "
+            "the calibrated slot-energy surrogate. Energies in J, powers in W, speeds in m/s."
+        ),
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="reduced grid (a pipeline check of well under a minute of physics): E1 5 s, E2 at 0, "
+        "15 and 30 m/s, E3 d 0, 10, 40 m x V 10, 20, 30 m/s x 3 slots, E5 two variants",
+    )
+    parser.add_argument(
+        "--params",
+        choices=sorted(POWER_SETS),
+        default="paper",
+        help="power parameter set (default %(default)s)",
+    )
+    parser.add_argument(
+        "--rotor-speed",
+        choices=list(ROTOR_SPEED_MODES),
+        default="constant",
+        help="rotor speed model of the shaft power: constant (eq. 4) or fixed-pitch (default "
+        "%(default)s)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT,
+        help="output folder for README.md, PNGs, CSVs and calibrated_energy.json (default "
+        "%(default)s)",
+    )
+    parser.add_argument(
+        "--calibration-out",
+        type=Path,
+        default=None,
+        help="also write the fitted coefficients (JSON) here; default: the packaged file "
+        "maup_mj/data/calibrated_energy_<params>[_fixed-pitch].json for a full run, nowhere "
+        "for --quick",
+    )
+    parser.add_argument(
+        "--no-calibration-out",
+        action="store_true",
+        help="do not write the packaged coefficient file (only the copy under --out)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    parser.set_defaults(func=run_validate_energy)
+
+
+def run_validate_energy(args: argparse.Namespace) -> int:
+    """Handler of ``maup-mj validate-energy``: 0 if the pipeline checks pass, 1 otherwise."""
+    from maup_mj.surrogate import calibration_path
+    from maup_mj.validation.experiments import ValidationSettings
+    from maup_mj.validation.pipeline import run_validation
+
+    if args.quick:
+        settings = ValidationSettings.quick_check(args.params, args.rotor_speed)
+    else:
+        settings = ValidationSettings(power_set=args.params, rotor_speed_mode=args.rotor_speed)
+    if args.no_calibration_out:
+        calibration_out = None
+    elif args.calibration_out is not None:
+        calibration_out = args.calibration_out
+    else:
+        calibration_out = None if args.quick else calibration_path(args.params, args.rotor_speed)
+    command = "maup-mj validate-energy " + " ".join(
+        shlex.quote(part)
+        for part in (
+            *(["--quick"] if args.quick else []),
+            "--params",
+            args.params,
+            "--rotor-speed",
+            args.rotor_speed,
+            "--out",
+            args.out.as_posix(),
+        )
+    )
+    outcome = run_validation(
+        settings,
+        args.out,
+        calibration_out=calibration_out,
+        progress=not args.no_progress,
+        command=command,
+    )
+    print(f"energy validation written to {args.out / 'README.md'} ({outcome.wall_s:.1f} s)")
+    if outcome.calibration_file is not None:
+        print(f"calibrated coefficients written to {outcome.calibration_file}")
+    for check in outcome.checks:
+        status = "pass" if check.passed else "FAIL"
+        print(f"  {status}: {check.description} = {check.value:.4f} (limit {check.limit:g})")
+    if not outcome.passed:
+        print("energy validation: a pipeline check failed", file=sys.stderr)
+        return 1
+    return 0

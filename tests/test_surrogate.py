@@ -1,0 +1,262 @@
+"""The calibrated slot-energy surrogate: its physics, its fit, its files and its use by the
+kinematic backend."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from maup_mj.controllers.trajectory import WaypointReference
+
+from maup_mj.energy import propulsion_power_w, slot_energy_j
+from maup_mj.kinematic import KinematicBackend
+from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig
+from maup_mj.rotor_power import RotorPowerModel, level_flight_power_w
+from maup_mj.surrogate import (
+    CalibratedSlotEnergy,
+    FitCase,
+    calibration_path,
+    energy_model_backend_kwargs,
+    fit_calibration,
+    hop_phase_times_s,
+    load_calibrated,
+    mjcf_vehicle,
+    quasi_steady_power_w,
+    quasi_steady_slot_energy_j,
+    read_calibrations,
+    write_calibrations,
+)
+
+SURROGATE = CalibratedSlotEnergy(
+    power_set="paper",
+    rotor_speed_mode="constant",
+    max_accel_mps2=10.0,
+    effective_accel_mps2=11.0,
+    hop_offset_j=-10.0,
+    excess_scale=0.8,
+)
+
+
+# ---------------------------------------------------------------------------------- physics
+
+
+@pytest.mark.parametrize("power", [PAPER_POWER, ZENG_POWER], ids=["paper", "zeng"])
+def test_quasi_steady_hover_is_p0_plus_pi(power) -> None:
+    hover = float(quasi_steady_power_w(0.0, 0.0, power))
+    assert hover == pytest.approx(power.hover_power_w, rel=1e-4)
+
+
+def test_quasi_steady_level_flight_is_the_rotor_model_at_trim() -> None:
+    speeds = np.array([2.5, 10.0, 20.0, 30.0])
+    vehicle = mjcf_vehicle()
+    model = RotorPowerModel.from_params(PAPER_POWER, hover_thrust_n=vehicle.weight_n / 4)
+    trim = level_flight_power_w(speeds, model, PAPER_POWER, vehicle.weight_n)
+    np.testing.assert_allclose(quasi_steady_power_w(speeds, 0.0, PAPER_POWER), trim, rtol=1e-9)
+    # ... which is eq. 4 to well within 1 %.
+    np.testing.assert_allclose(trim, propulsion_power_w(speeds, PAPER_POWER), rtol=1e-2)
+
+
+def test_accelerating_costs_more_than_cruising() -> None:
+    cruise = quasi_steady_power_w(5.0, 0.0, PAPER_POWER)
+    assert quasi_steady_power_w(5.0, 10.0, PAPER_POWER) > cruise
+    assert quasi_steady_power_w(5.0, -10.0, PAPER_POWER) < quasi_steady_power_w(
+        5.0, 10.0, PAPER_POWER
+    )
+
+
+@pytest.mark.parametrize("distance", [5.0, 40.0, 120.0])
+def test_hop_phases_match_the_reference_generator(distance: float) -> None:
+    reference = WaypointReference(1)
+    start = np.array([[0.0, 0.0, 50.0]])
+    reference.plan(start, np.array([[distance, 0.0, 50.0]]), 0.0, 20.0, 10.0)
+    peak, t1, t2, arrival = hop_phase_times_s(np.array([distance]), 20.0, 10.0)
+    assert arrival[0] == pytest.approx(reference.arrival_time_s[0], rel=1e-12)
+    assert peak[0] == pytest.approx(min(20.0, np.sqrt(10.0 * distance)), rel=1e-12)
+    assert 0.0 <= t1[0] <= t2[0] <= arrival[0]
+
+
+@pytest.mark.parametrize("distance", [10.0, 40.0, 60.0])
+def test_slot_quadrature_matches_a_fine_sum_along_the_reference(distance: float) -> None:
+    """Gauss-Legendre per phase == a 0.1 ms Riemann sum along WaypointReference's profile."""
+    speed, accel, slot = 15.0, 10.0, 4.0
+    flight, hover = quasi_steady_slot_energy_j(distance, speed, slot, accel, PAPER_POWER)
+    reference = WaypointReference(1, acceleration_lead_s=0.0)
+    start = np.array([[0.0, 0.0, 50.0]])
+    reference.plan(start, np.array([[distance, 0.0, 50.0]]), 0.0, speed, accel)
+    dt = 1e-4
+    times = (np.arange(round(slot / dt)) + 0.5) * dt
+    samples = [reference.sample(t) for t in times]
+    v = np.array([s.velocity_mps[0, 0] for s in samples])
+    a = np.array([s.acceleration_mps2[0, 0] for s in samples])
+    riemann = quasi_steady_power_w(v, a, PAPER_POWER).sum() * dt
+    assert float(flight + hover) == pytest.approx(riemann, rel=2e-4)
+
+
+def test_no_hop_is_pure_hover() -> None:
+    flight, hover = quasi_steady_slot_energy_j(0.0, 20.0, 4.0, 10.0, PAPER_POWER)
+    assert float(flight) == 0.0
+    assert float(hover) == pytest.approx(4.0 * PAPER_POWER.hover_power_w, rel=1e-4)
+    flight, hover = SURROGATE(np.zeros(3), 20.0, 4.0, PAPER_POWER)
+    np.testing.assert_allclose(flight, 0.0, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------- the model
+
+
+def test_call_interpolates_the_direct_evaluation() -> None:
+    d = np.array([[0.0, 3.3, 17.77], [25.0, 39.99, 40.0]])
+    flight, hover = SURROGATE(d, 20.0, 4.0, PAPER_POWER)
+    direct_flight, direct_hover = SURROGATE.energy_j(d, 20.0, 4.0)
+    assert flight.shape == d.shape
+    np.testing.assert_allclose(flight + hover, direct_flight + direct_hover, atol=0.05)
+    assert np.all(hover >= 0.0) and np.all(flight >= -1e-9)
+    # Longer hops than the cached table extend it.
+    far, _ = SURROGATE(np.array([75.0]), 20.0, 4.0, PAPER_POWER)
+    assert float(far[0]) == pytest.approx(float(SURROGATE.energy_j(75.0, 20.0, 4.0)[0]), abs=0.05)
+
+
+def test_calibration_terms_act_as_documented() -> None:
+    base = replace(SURROGATE, hop_offset_j=0.0, excess_scale=1.0)
+    d = np.array([10.0, 40.0])
+    raw = sum(quasi_steady_slot_energy_j(d, 20.0, 4.0, 11.0, PAPER_POWER))
+    np.testing.assert_allclose(sum(base.energy_j(d, 20.0, 4.0)), raw, rtol=1e-12)
+    shifted = replace(base, hop_offset_j=25.0)
+    np.testing.assert_allclose(sum(shifted.energy_j(d, 20.0, 4.0)), raw + 25.0, rtol=1e-12)
+
+
+def test_bad_inputs_raise() -> None:
+    with pytest.raises(ValueError, match="fitted for the 'paper' power set"):
+        SURROGATE(np.array([10.0]), 20.0, 4.0, ZENG_POWER)
+    with pytest.raises(ValueError, match="distance_m"):
+        SURROGATE(np.array([-1.0]), 20.0, 4.0, PAPER_POWER)
+    with pytest.raises(ValueError, match="speed_mps"):
+        SURROGATE(np.array([1.0]), 0.0, 4.0, PAPER_POWER)
+    with pytest.raises(ValueError, match="power_set"):
+        replace(SURROGATE, power_set="moon")
+    with pytest.raises(ValueError, match="effective_accel_mps2"):
+        replace(SURROGATE, effective_accel_mps2=-1.0)
+
+
+def test_fit_recovers_known_coefficients() -> None:
+    truth = replace(SURROGATE, effective_accel_mps2=12.5, hop_offset_j=-7.0, excess_scale=0.9)
+    cases = [
+        FitCase(d, v, float(sum(truth.energy_j(d, v, 4.0))))
+        for v in (10.0, 15.0, 20.0, 25.0, 30.0)
+        for d in (0.0, 10.0, 20.0, 30.0, 40.0)
+    ]
+    fit = fit_calibration(
+        cases,
+        power_set="paper",
+        rotor_speed_mode="constant",
+        max_accel_mps2=10.0,
+        slot_s=4.0,
+        heldout_speeds_mps=(15.0, 25.0),
+        accel_factors=np.linspace(1.0, 1.5, 21),
+    )
+    assert fit.effective_accel_mps2 == pytest.approx(12.5)
+    assert fit.hop_offset_j == pytest.approx(-7.0, abs=1e-6)
+    assert fit.excess_scale == pytest.approx(0.9, rel=1e-9)
+    assert fit.heldout_mape_pct < 1e-6
+    assert fit.fit_speeds_mps == (10.0, 20.0, 30.0)
+    assert fit.kinematic_heldout_mape_pct > 1.0
+
+
+def test_fit_needs_hop_cases() -> None:
+    with pytest.raises(ValueError, match="at least 3"):
+        fit_calibration(
+            [FitCase(0.0, 20.0, 989.0), FitCase(10.0, 20.0, 1050.0)],
+            power_set="paper",
+            rotor_speed_mode="constant",
+            max_accel_mps2=10.0,
+            slot_s=4.0,
+        )
+
+
+# ---------------------------------------------------------------------------------- files
+
+
+def test_json_round_trip(tmp_path: Path) -> None:
+    scored = replace(
+        SURROGATE,
+        fit_speeds_mps=(10.0, 30.0),
+        heldout_speeds_mps=(20.0,),
+        fit_mape_pct=0.3,
+        heldout_mape_pct=0.4,
+        kinematic_heldout_mape_pct=5.0,
+        provenance={"command": "x"},
+    )
+    fits = [scored, replace(SURROGATE, max_accel_mps2=15.0)]
+    path = tmp_path / "cal.json"
+    write_calibrations(path, fits)
+    loaded = read_calibrations(path)
+    assert loaded[0] == scored
+    assert loaded[0].provenance == {"command": "x"}
+    # Undefined scores travel as null and come back as NaN.
+    assert "NaN" not in path.read_text()
+    assert np.isnan(loaded[1].heldout_mape_pct)
+    assert replace(
+        loaded[1], fit_mape_pct=0.0, heldout_mape_pct=0.0, kinematic_heldout_mape_pct=0.0
+    ) == replace(fits[1], fit_mape_pct=0.0, heldout_mape_pct=0.0, kinematic_heldout_mape_pct=0.0)
+
+
+def test_stale_or_malformed_files_raise(tmp_path: Path) -> None:
+    path = tmp_path / "cal.json"
+    write_calibrations(path, [SURROGATE])
+    document = json.loads(path.read_text())
+    document["vehicle_mass_kg"] *= 1.01
+    path.write_text(json.dumps(document))
+    with pytest.raises(ValueError, match="rerun"):
+        read_calibrations(path)
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        read_calibrations(path)
+    with pytest.raises(ValueError, match="no calibration file"):
+        read_calibrations(tmp_path / "missing.json")
+    document = {"format": 1, "vehicle_mass_kg": mjcf_vehicle().mass_kg}
+    document["gravity_mps2"] = mjcf_vehicle().gravity_mps2
+    document["fits"] = [{"power_set": "paper"}]
+    path.write_text(json.dumps(document))
+    with pytest.raises(ValueError, match="missing fields"):
+        read_calibrations(path)
+
+
+@pytest.mark.parametrize("power_set", ["paper", "zeng"])
+def test_packaged_calibration_beats_eq5_on_held_out_cases(power_set: str) -> None:
+    fit = load_calibrated(power_set)
+    assert fit.power_set == power_set
+    assert fit.max_accel_mps2 == 10.0
+    assert calibration_path(power_set).is_file()
+    assert fit.heldout_speeds_mps and fit.provenance.get("command", "").startswith("maup-mj")
+    assert fit.heldout_mape_pct < fit.kinematic_heldout_mape_pct
+    with pytest.raises(ValueError, match="no calibration for a_max"):
+        load_calibrated(power_set, max_accel_mps2=7.0)
+
+
+def test_energy_model_names() -> None:
+    assert energy_model_backend_kwargs("kinematic", "paper") == {}
+    assert energy_model_backend_kwargs("paper", "zeng") == {}
+    kwargs = energy_model_backend_kwargs("calibrated", "paper")
+    assert isinstance(kwargs["slot_energy"], CalibratedSlotEnergy)
+    with pytest.raises(ValueError, match="unknown energy model"):
+        energy_model_backend_kwargs("magic", "paper")
+    with pytest.raises(ValueError, match="power_set"):
+        calibration_path("moon")
+
+
+def test_kinematic_backend_charges_the_calibrated_energy() -> None:
+    config = MAUPConfig()
+    backend = KinematicBackend(config, 3, **energy_model_backend_kwargs("calibrated", "paper"))
+    start = np.full((3, 2, 2), 200.0)
+    backend.reset(start)
+    step = np.array([0.0, 10.0, 40.0])
+    target = start.copy()
+    target[:, :, 0] += step[:, None]
+    result = backend.fly_slot(target, np.ones((3, 2), dtype=bool))
+    fit = load_calibrated("paper")
+    expected = sum(fit.energy_j(step, config.scenario.speed_mps, config.scenario.slot_s))
+    np.testing.assert_allclose(result.energy_j[:, 0], expected, atol=0.05)
+    kinematic = sum(slot_energy_j(step, config.scenario.speed_mps, 4.0, PAPER_POWER))
+    assert np.all(result.energy_j[1:, 0] > kinematic[1:])
