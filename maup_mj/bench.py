@@ -10,13 +10,43 @@ prints that dict as a table.
 the same run and on the same models:
 
 * ``bare``: ``mj_step`` of the backend's physics models with constant (hover) controls, one
-  whole slot per call, i.e. MuJoCo alone;
+  whole slot per call, i.e. MuJoCo alone, at the exact hover equilibrium;
 * ``stack``: :meth:`maup_mj.mujoco_backend.MujocoBackend.fly_slot` (reference, cascaded PID,
-  drag, MuJoCo, rotor power model, energy bookkeeping) flying random hops of up to d_max.
+  drag, MuJoCo, rotor power model, energy bookkeeping) flying random hops of up to d_max;
+* ``bare state``: ``mj_step`` alone again, but from the state the stack left (commands and
+  drag held, state restored before every call). MuJoCo itself is cheaper at the exact
+  equilibrium (``mju_mulMatTVec`` skips the exact zeros of hover in the rotor wrenches and
+  velocities), so ``stack / bare state`` is about the share of the stack's time that MuJoCo
+  takes in the states the stack really flies, and ``stack / bare`` is bounded by
+  about 85 to 90 % (MuJoCo's step from mid-hop states vs the equilibrium: 2.30 vs 2.06 us at
+  1 drone, 11.2 vs 9.65 us at 8 drones).
 
-Both are in drone-physics-steps per second (drones x 500 Hz steps per wall second). Each
+All are in drone-physics-steps per second (drones x 500 Hz steps per wall second). Each
 figure is the best of several short rounds, alternating bare and stack, because the machine is
 shared and interference only ever slows a round down.
+
+Recorded figures (``maup-mj bench physics --json``, 3 s per figure, this shared 2-core
+machine; medians of 3 runs, ratio = median of the runs' ratios; thousands of drone-steps/s):
+
+========  =====================  =========================================================
+config    before: Python loop    after: compiled slot loop (fused_slot_kernel)
+========  =====================  =========================================================
+1 x 1     455 bare, 63 stack,    337 bare, 248 stack, 70 % (378 bare state, 65 %); 496x
+          14 %; 126x real time   real time
+1 x 2     456, 73, 17 %; 73x     629, 453, 73 % (544 bare state, 83 %); 453x
+1 x 8     549, 175, 34 %; 44x    815, 526, 65 % (666 bare state, 81 %); 131x
+32 x 2    790, 425, 54 %; 13x    818, 552, 73 % (670 bare state, 89 %); 17x
+========  =====================  =========================================================
+
+Per-slot CPU time (``time.thread_time``, bare and stack interleaved in one process, which is
+less sensitive to the other processes on the machine) gave 66 %, 74 %, 65 % and 72 % for the
+four configurations after the change. Single runs scatter by +-10 points (another process
+taking the core during one round of a figure), so compare medians, and compare rows only within
+one run. Python now runs about 0.25 ms (1 drone) to 0.5 ms (8 drones) per slot; the rest of the
+gap to ``bare`` is the controller and rotor power (about 0.5 us per drone per control period in
+the loop) and MuJoCo's own cost in flight states. ``MujocoBackend(..., threads=2)`` stepped the
+8 physics chunks of 32 x 2 only 1.07x to 1.14x faster, since the machine's second core was busy
+with other work.
 """
 
 from __future__ import annotations
@@ -66,25 +96,39 @@ def _resolve(name: str) -> tuple[Callable[[float], dict[str, Any]], Callable[[di
     return getattr(module, run), getattr(module, show)
 
 
-def _bare_rate(backend: Any, seconds: float) -> float:
-    """Drone-steps/s of mj_step alone on the backend's models, constant hover controls."""
+def _bare_rate(backend: Any, seconds: float, *, from_state: bool = False) -> float:
+    """Drone-steps/s of mj_step alone on the backend's models with constant controls.
+
+    Args:
+        backend: The backend whose physics chunks to step (copies of their data).
+        seconds: Measuring time [s].
+        from_state: Start every call from the chunks' current state with their last motor
+            commands and drag forces held, instead of the exact hover equilibrium.
+    """
     steps = backend.physics_steps_per_control * backend.control_steps_per_slot
     models = backend.models
     datas = [mujoco.MjData(model) for model in models]
     hover = backend.vehicle.hover_thrust_n
     swarms = [chunk.swarm for chunk in backend._chunks]
-    for swarm, data, live in zip(swarms, datas, backend.datas, strict=True):
+    for swarm, data, live, model in zip(swarms, datas, backend.datas, models, strict=True):
+        if from_state:
+            mujoco.mj_copyData(data, model, live)
+            continue
         # Every drone level and at rest at its current position with the hover thrust: an
-        # exact equilibrium, so the open-loop run stays finite (the cost does not depend on
-        # the state: there are no contacts).
+        # exact equilibrium, so the open-loop run stays finite.
         data.qpos[:] = live.qpos
         data.qpos[swarm.qpos_index[..., 3:]] = (1.0, 0.0, 0.0, 0.0)
         data.ctrl[:] = hover
         data.act[:] = hover
+    starts = [mujoco.MjData(model) for model in models] if from_state else []
+    for start, data, model in zip(starts, datas, models, strict=False):
+        mujoco.mj_copyData(start, model, data)
     calls = 0
     started = time.perf_counter()
     while True:
-        for model, data in zip(models, datas, strict=True):
+        for index, (model, data) in enumerate(zip(models, datas, strict=True)):
+            if from_state:
+                mujoco.mj_copyData(data, model, starts[index])  # ~10 us, open loop stays short
             mujoco.mj_step(model, data, steps)
         calls += 1
         elapsed = time.perf_counter() - started
@@ -135,6 +179,9 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
             stack, sim_per_wall = _stack_rate(candidate, rng, per_round)
             if bare > best.get("bare" + suffix, 0.0):
                 best["bare" + suffix] = bare
+            if not suffix:
+                state = _bare_rate(candidate, per_round, from_state=True)
+                best["bare_state"] = max(best.get("bare_state", 0.0), state)
             if stack > best.get("stack" + suffix, 0.0):
                 best["stack" + suffix] = stack
                 best["factor" + suffix] = sim_per_wall
@@ -144,6 +191,8 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
         "bare_steps_per_s": best["bare"],
         "stack_steps_per_s": best["stack"],
         "ratio": best["stack"] / best["bare"],
+        "bare_state_steps_per_s": best["bare_state"],
+        "ratio_state": best["stack"] / best["bare_state"],
         "real_time_factor": best["factor"],
         "physics_models": backend.n_physics_models,
         "control_hz": backend.control_hz,
@@ -194,7 +243,7 @@ def print_physics(figures: dict[str, Any]) -> None:
     print("physics: drone-physics-steps per second (500 Hz physics, 250 Hz control)")
     header = (
         f"{'worlds':>6} {'drones':>6} {'models':>6} {'bare':>12} {'stack':>12} {'ratio':>7} "
-        f"{'x real time':>11} {'PID call us':>11}"
+        f"{'bare state':>12} {'ratio':>7} {'x real time':>11} {'PID call us':>11}"
     )
     print(header)
     print("-" * len(header))
@@ -202,7 +251,8 @@ def print_physics(figures: dict[str, Any]) -> None:
         print(
             f"{row['worlds']:>6} {row['drones_per_world']:>6} {row['physics_models']:>6} "
             f"{row['bare_steps_per_s']:>12,.0f} {row['stack_steps_per_s']:>12,.0f} "
-            f"{row['ratio']:>7.1%} {row['real_time_factor']:>11.1f} "
+            f"{row['ratio']:>7.1%} {row['bare_state_steps_per_s']:>12,.0f} "
+            f"{row['ratio_state']:>7.1%} {row['real_time_factor']:>11.1f} "
             f"{row['controller_us_per_call']:>11.0f}"
         )
         if "bare_one_model_steps_per_s" in row:

@@ -22,6 +22,14 @@ Layers, from convenient to fast:
 * :class:`CompiledRotorPower` evaluates :meth:`RotorPowerModel.evaluate` into preallocated
   buffers (plus per-vehicle shaft power and optional energy accumulation);
   :func:`rotor_power_into` is the one-shot form.
+* :func:`fused_slot_kernel`: a whole range of physics steps of one MuJoCo model (a slot, or
+  the part of it up to the next observer time) in one call, MuJoCo's C ``mj_step`` included
+  (through :func:`mj_step_address`); it calls the kernels above (compiled a second time for
+  inlining) in the order of the Python slot loop of :mod:`maup_mj.mujoco_backend`.
+
+Compilation: the first use of the module on a machine compiles every kernel, about 10 to 15 s
+for the fused slot loop and its callees (measured on this 2-core machine under load); later
+processes load them from numba's on-disk cache in under a second.
 
 The kernels check array shapes themselves (numba does not bounds-check indexing); they accept
 C-contiguous arrays or strided views (for example columns of ``MjData.qpos``), float64 only.
@@ -31,10 +39,16 @@ Each distinct combination of array layouts compiles once and is cached on disk
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import glob
 import math
+import os
 
 import numpy as np
-from numba import njit
+from llvmlite import ir as llvm_ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from maup_mj.controllers import (
     CascadedPIDController,
@@ -50,6 +64,8 @@ from maup_mj.rotor_power import RotorPowerModel
 
 # error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
 _jit = njit(cache=True, nogil=True, error_model="numpy")
+# Helpers of the fused slot loop, inlined into it at the numba IR level.
+_jit_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
 # --- Packed layouts --------------------------------------------------------------------------
 # Reference plan, one row per drone (CompiledReference.plan_array).
@@ -903,6 +919,475 @@ def rotor_power_kernel(
             unclamped_energy_j[i] += unclamped * dt_s
             if any_vortex:
                 vortex_time_s[i] += dt_s
+
+
+# --- Fused slot loop: MuJoCo stepped from compiled code ---------------------------------------
+# One call of fused_slot_kernel runs a range of physics steps of one physics chunk (one MjModel
+# and its MjData): at every control period start it reads the drones' state, checks it, books
+# the drag work, runs the reference + cascade + mixer, writes the motor commands and the drag
+# force into MjData; then it calls MuJoCo's C mj_step once per physics step and samples the
+# rotor power after every ``steps_per_sample`` steps. It is the loop of
+# MujocoBackend._run_slot_python with the compiled kernels above, in the same operation order.
+#
+# mj_step is called through its address (a runtime argument) with an LLVM indirect call
+# instead of a ctypes function object: numba refuses to cache functions that hold ctypes
+# pointers (they are "dynamic globals"), and the address changes from process to process.
+
+# Columns of the per-chunk index table (n, LAYOUT_WIDTH) int64: indices into MjData arrays.
+LAYOUT_QPOS = 0  # 7 qpos indices: x, y, z, qw, qx, qy, qz
+LAYOUT_QVEL = 7  # 6 qvel indices: world linear, body angular velocity
+LAYOUT_CTRL = 13  # 4 ctrl indices (motors)
+LAYOUT_FORCE = 17  # 3 qfrc_applied indices: the free joint's translational dofs
+LAYOUT_HUB = 20  # 12 sensordata indices of the hub velocimeters: rotor r, axis c at 3 r + c
+LAYOUT_THRUST = 32  # 4 sensordata indices of the motor force sensors
+LAYOUT_WIDTH = 36
+_N_ROTORS = 4
+
+# Per-drone state copied out of MjData at each control period start (n, 13).
+_STATE_QPOS = 0
+_STATE_QVEL = 7
+STATE_WIDTH = 13
+
+# Values held over a control period and between calls (n, HELD_WIDTH).
+_HELD_DRAG = 0  # 3 columns: drag force applied over the period [N]
+_HELD_PREVIOUS = 3  # 3 columns: position at the period start [m]
+_HELD_WIND_BODY = 6  # 3 columns: wind in the body frame at the period start [m/s]
+_HELD_IN_FLIGHT = 9  # fraction of the period before the reference arrives
+HELD_WIDTH = 10
+
+# Slot accumulators (n, SLOT_WIDTH) and per-rotor power sums (n, 3, 4); zero them per slot.
+SLOT_FLIGHT = 0  # sum of shaft power x in-flight fraction over samples [W]
+SLOT_DRAG = 1  # drag work [J]
+SLOT_PEAK_POWER = 2  # [W]
+SLOT_PEAK_TILT = 3  # [rad]
+SLOT_SATURATED = 4  # number of control periods with a saturated mixer
+SLOT_WIDTH = 5
+TERM_INDUCED = 0  # rows of the (n, 3, 4) per-rotor sums over samples [W]
+TERM_AXIAL = 1
+TERM_PROFILE = 2
+
+# Return codes; on a failure ``status`` holds (drone row, control period index, tilt [rad]).
+SLOT_OK = 0
+SLOT_NON_FINITE = 1  # a drone's qpos or qvel is not finite at a control period start
+SLOT_TILTED = 2  # the largest tilt exceeds 90 deg after the controller step
+
+
+@intrinsic
+def _call_mj_step(typingctx, function_address, model_address, data_address):
+    """``mj_step(model, data)`` through the C function at ``function_address`` (all uintp)."""
+    signature = types.void(types.uintp, types.uintp, types.uintp)
+
+    def codegen(context, builder, sig, args):
+        function, model, data = args
+        pointer = llvm_ir.IntType(8).as_pointer()
+        prototype = llvm_ir.FunctionType(llvm_ir.VoidType(), [pointer, pointer])
+        callee = builder.inttoptr(function, prototype.as_pointer())
+        builder.call(callee, [builder.inttoptr(model, pointer), builder.inttoptr(data, pointer)])
+        return context.get_dummy_value()
+
+    return signature, codegen
+
+
+@functools.cache
+def mj_step_address() -> int:
+    """Address of MuJoCo's C ``mj_step`` in the library the ``mujoco`` bindings use.
+
+    The library is looked up among the already loaded ones (``RTLD_NOLOAD`` where the platform
+    has it), so the kernels step with the very instance the Python bindings use.
+
+    Raises:
+        RuntimeError: If no MuJoCo shared library is found next to the ``mujoco`` package.
+    """
+    import mujoco
+
+    directory = os.path.dirname(mujoco.__file__)
+    paths = sorted(
+        path
+        for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll")
+        for path in glob.glob(os.path.join(directory, pattern))
+    )
+    if not paths:
+        raise RuntimeError(f"no MuJoCo shared library (libmujoco.so*) found in {directory}")
+    mode = getattr(os, "RTLD_NOLOAD", 0) or ctypes.DEFAULT_MODE
+    try:
+        library = ctypes.CDLL(paths[0], mode=mode)
+    except OSError:
+        library = ctypes.CDLL(paths[0])
+    address = ctypes.cast(library.mj_step, ctypes.c_void_p).value
+    if not address:
+        raise RuntimeError(f"mj_step not found in {paths[0]}")
+    return int(address)
+
+
+# The controller and rotor power kernels, compiled a second time for inlining into the fused
+# loop (the same Python functions, so the math has one source).
+_control_step_inlined = _jit_inline(control_step_kernel.py_func)
+_rotor_power_inlined = _jit_inline(rotor_power_kernel.py_func)
+
+
+@_jit_inline
+def _read_state(layout: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, state: np.ndarray) -> int:
+    """Copy every drone's qpos and qvel rows into ``state``; the first non-finite row or -1."""
+    first_bad = -1
+    for i in range(layout.shape[0]):
+        finite = True
+        for c in range(7):
+            value = qpos[layout[i, LAYOUT_QPOS + c]]
+            state[i, _STATE_QPOS + c] = value
+            finite = finite and math.isfinite(value)
+        for c in range(6):
+            value = qvel[layout[i, LAYOUT_QVEL + c]]
+            state[i, _STATE_QVEL + c] = value
+            finite = finite and math.isfinite(value)
+        if not finite and first_bad < 0:
+            first_bad = i
+    return first_bad
+
+
+@_jit_inline
+def _add_drag_work(state: np.ndarray, held: np.ndarray, totals: np.ndarray) -> None:
+    """Drag loss += -F . displacement (the drag force was constant over the period) [J]."""
+    for i in range(state.shape[0]):
+        work = 0.0
+        for c in range(3):
+            work += held[i, _HELD_DRAG + c] * (
+                state[i, _STATE_QPOS + c] - held[i, _HELD_PREVIOUS + c]
+            )
+        totals[i, SLOT_DRAG] -= work
+
+
+@_jit_inline
+def _wind_in_body(state: np.ndarray, i: int, wind: np.ndarray) -> tuple:
+    """The world wind in drone ``i``'s body frame (MujocoBackend._wind_in_body) [m/s]."""
+    w = state[i, _STATE_QPOS + 3]
+    u = (-state[i, _STATE_QPOS + 4], -state[i, _STATE_QPOS + 5], -state[i, _STATE_QPOS + 6])
+    v = (wind[0], wind[1], wind[2])
+    cross = _cross(u, v)
+    twice = _cross(u, cross)
+    return (
+        v[0] + 2.0 * (w * cross[0] + twice[0]),
+        v[1] + 2.0 * (w * cross[1] + twice[1]),
+        v[2] + 2.0 * (w * cross[2] + twice[2]),
+    )
+
+
+@_jit_inline
+def _start_control_period(
+    step: int,
+    t_s: float,
+    period_s: float,
+    first_arrival_s: float,
+    last_arrival_s: float,
+    drag_c: float,
+    wind: np.ndarray,
+    lead_s: float,
+    layout: np.ndarray,
+    mj_arrays: tuple,
+    controller: tuple,
+    work: tuple,
+    arrival_s: np.ndarray,
+    totals: np.ndarray,
+    status: np.ndarray,
+) -> int:
+    """State read and checks, drag work, controller, held commands (one control period start)."""
+    qpos, qvel, ctrl, qfrc, _ = mj_arrays
+    plan, params, memory, reference, thrust, diagnostics, saturated, yaw_ref = controller
+    state, _, held = work
+    n = layout.shape[0]
+    bad = _read_state(layout, qpos, qvel, state)
+    if bad >= 0:
+        status[0] = bad
+        return SLOT_NON_FINITE
+    if step > 0:
+        _add_drag_work(state, held, totals)
+    for i in range(n):
+        for c in range(3):
+            held[i, _HELD_PREVIOUS + c] = state[i, _STATE_QPOS + c]
+    _control_step_inlined(
+        plan,
+        t_s,
+        lead_s,
+        state[:, _STATE_QPOS : _STATE_QPOS + 3],
+        state[:, _STATE_QVEL : _STATE_QVEL + 3],
+        state[:, _STATE_QPOS + 3 : _STATE_QPOS + 7],
+        state[:, _STATE_QVEL + 3 : _STATE_QVEL + 6],
+        yaw_ref,
+        params,
+        memory,
+        reference,
+        thrust,
+        diagnostics,
+        saturated,
+    )
+    # np.argmax semantics: the first drone with the largest tilt.
+    worst = 0
+    for i in range(1, n):
+        if diagnostics[i, DIAG_TILT] > diagnostics[worst, DIAG_TILT]:
+            worst = i
+    if diagnostics[worst, DIAG_TILT] > 0.5 * math.pi:
+        status[0] = worst
+        status[2] = diagnostics[worst, DIAG_TILT]
+        return SLOT_TILTED
+    has_wind = wind[0] != 0.0 or wind[1] != 0.0 or wind[2] != 0.0
+    if t_s >= last_arrival_s:
+        flight_share = 0.0  # nobody flies in this period: adding shaft x 0 changes nothing
+    elif t_s + period_s <= first_arrival_s:
+        flight_share = 1.0
+    else:
+        flight_share = -1.0  # per drone, below
+    inverse_period = 1.0 / period_s
+    for i in range(n):
+        air = (
+            state[i, _STATE_QVEL] - wind[0],
+            state[i, _STATE_QVEL + 1] - wind[1],
+            state[i, _STATE_QVEL + 2] - wind[2],
+        )
+        scale = -drag_c * math.sqrt(air[0] * air[0] + air[1] * air[1] + air[2] * air[2])
+        for c in range(3):
+            held[i, _HELD_DRAG + c] = air[c] * scale
+            qfrc[layout[i, LAYOUT_FORCE + c]] = held[i, _HELD_DRAG + c]
+        for r in range(_N_ROTORS):
+            ctrl[layout[i, LAYOUT_CTRL + r]] = thrust[i, r]
+        totals[i, SLOT_PEAK_TILT] = max(totals[i, SLOT_PEAK_TILT], diagnostics[i, DIAG_TILT])
+        if saturated[i]:
+            totals[i, SLOT_SATURATED] += 1.0
+        if flight_share >= 0.0:
+            held[i, _HELD_IN_FLIGHT] = flight_share
+        else:
+            held[i, _HELD_IN_FLIGHT] = _clip((arrival_s[i] - t_s) * inverse_period, 0.0, 1.0)
+        if has_wind:
+            wind_body = _wind_in_body(state, i, wind)
+            for c in range(3):
+                held[i, _HELD_WIND_BODY + c] = wind_body[c]
+        else:
+            for c in range(3):
+                held[i, _HELD_WIND_BODY + c] = 0.0
+    return SLOT_OK
+
+
+@_jit_inline
+def _sample_power(
+    sample_dt_s: float,
+    layout: np.ndarray,
+    sensordata: np.ndarray,
+    power: tuple,
+    work: tuple,
+    totals: np.ndarray,
+    terms: np.ndarray,
+) -> None:
+    """Rotor power from the current sensor values; accumulate energy, terms and peaks."""
+    (
+        rp,
+        scratch,
+        induced_w,
+        axial_w,
+        profile_w,
+        induced_velocity,
+        vortex,
+        shaft_w,
+        unclamped_w,
+        energy_j,
+        unclamped_energy_j,
+        vortex_time_s,
+    ) = power
+    _, sensors, held = work
+    thrust, v_perp, v_par = sensors[0], sensors[1], sensors[2]
+    n = layout.shape[0]
+    for i in range(n):
+        for r in range(_N_ROTORS):
+            hub = LAYOUT_HUB + 3 * r
+            x = sensordata[layout[i, hub]] - held[i, _HELD_WIND_BODY]
+            y = sensordata[layout[i, hub + 1]] - held[i, _HELD_WIND_BODY + 1]
+            z = sensordata[layout[i, hub + 2]] - held[i, _HELD_WIND_BODY + 2]
+            thrust[i, r] = sensordata[layout[i, LAYOUT_THRUST + r]]
+            v_perp[i, r] = z
+            v_par[i, r] = math.hypot(x, y)
+    _rotor_power_inlined(
+        rp,
+        thrust,
+        v_perp,
+        v_par,
+        True,
+        sample_dt_s,
+        scratch,
+        induced_w,
+        axial_w,
+        profile_w,
+        induced_velocity,
+        vortex,
+        shaft_w,
+        unclamped_w,
+        energy_j,
+        unclamped_energy_j,
+        vortex_time_s,
+    )
+    for i in range(n):
+        for r in range(_N_ROTORS):
+            terms[i, TERM_INDUCED, r] += induced_w[i, r]
+            terms[i, TERM_AXIAL, r] += axial_w[i, r]
+            terms[i, TERM_PROFILE, r] += profile_w[i, r]
+        totals[i, SLOT_FLIGHT] += shaft_w[i] * held[i, _HELD_IN_FLIGHT]
+        totals[i, SLOT_PEAK_POWER] = max(totals[i, SLOT_PEAK_POWER], shaft_w[i])
+
+
+@_jit_inline
+def _check_slot_arrays(
+    layout: np.ndarray,
+    mj_arrays: tuple,
+    work: tuple,
+    arrival_s: np.ndarray,
+    totals: np.ndarray,
+    terms: np.ndarray,
+    status: np.ndarray,
+    steps_per_control: int,
+    steps_per_sample: int,
+) -> None:
+    n = layout.shape[0]
+    if layout.shape[1] != LAYOUT_WIDTH:
+        raise ValueError("layout must have LAYOUT_WIDTH columns")
+    qpos, qvel, ctrl, qfrc, sensordata = mj_arrays
+    for i in range(n):
+        for c in range(LAYOUT_WIDTH):
+            index = layout[i, c]
+            if c < LAYOUT_QVEL:
+                size = qpos.shape[0]
+            elif c < LAYOUT_CTRL:
+                size = qvel.shape[0]
+            elif c < LAYOUT_FORCE:
+                size = ctrl.shape[0]
+            elif c < LAYOUT_HUB:
+                size = qfrc.shape[0]
+            else:
+                size = sensordata.shape[0]
+            if index < 0 or index >= size:
+                raise ValueError("layout holds an index outside its MjData array")
+    state, sensors, held = work
+    if _not_shape(state, n, STATE_WIDTH) or _not_shape(held, n, HELD_WIDTH):
+        raise ValueError("state and held must have shape (n, STATE_WIDTH) and (n, HELD_WIDTH)")
+    if sensors.shape[0] != 3 or _not_shape(sensors[0], n, _N_ROTORS):
+        raise ValueError("sensors must have shape (3, n, 4)")
+    if arrival_s.shape[0] != n or _not_shape(totals, n, SLOT_WIDTH):
+        raise ValueError("arrival_s must have shape (n,) and totals (n, SLOT_WIDTH)")
+    if terms.shape[0] != n or terms.shape[1] != 3 or terms.shape[2] != _N_ROTORS:
+        raise ValueError("terms must have shape (n, 3, 4)")
+    if status.shape[0] != 3:
+        raise ValueError("status must have shape (3,)")
+    if steps_per_control < 1 or steps_per_sample < 1 or steps_per_control % steps_per_sample:
+        raise ValueError("steps_per_sample must divide steps_per_control (both >= 1)")
+
+
+@_jit
+def fused_slot_kernel(
+    mj_step_function: int,
+    model_address: int,
+    data_address: int,
+    step_begin: int,
+    step_end: int,
+    finish: bool,
+    steps_per_control: int,
+    steps_per_sample: int,
+    t0_s: float,
+    period_s: float,
+    sample_dt_s: float,
+    first_arrival_s: float,
+    last_arrival_s: float,
+    drag_c: float,
+    wind: np.ndarray,
+    lead_s: float,
+    layout: np.ndarray,
+    mj_arrays: tuple,
+    controller: tuple,
+    power: tuple,
+    work: tuple,
+    arrival_s: np.ndarray,
+    totals: np.ndarray,
+    terms: np.ndarray,
+    status: np.ndarray,
+) -> int:
+    """Physics steps ``[step_begin, step_end)`` of a slot of one physics chunk, in compiled code.
+
+    Physics step s (counted from the slot start) begins control period s // steps_per_control
+    when s is a multiple of ``steps_per_control``; the rotor power is sampled after every
+    ``steps_per_sample`` steps. With ``finish`` the end-of-slot state check and the last
+    period's drag work follow. Calls can split a slot anywhere (for observers in between) as
+    long as they cover the steps in order; ``work`` carries what a period holds.
+
+    Args:
+        mj_step_function: Address of the C ``mj_step`` (:func:`mj_step_address`).
+        model_address, data_address: ``MjModel._address`` and ``MjData._address`` of the chunk.
+        step_begin, step_end: Physics step range, counted from the slot start.
+        finish: Run the end-of-slot check and bookkeeping after the range.
+        steps_per_control: Physics steps per control period k.
+        steps_per_sample: Physics steps per power sample (k or 1).
+        t0_s: Slot start time [s]. period_s: Control period [s].
+        sample_dt_s: Duration credited to each power sample [s].
+        first_arrival_s, last_arrival_s: Earliest and latest reference arrival of all drones
+            of the batch [s] (the in-flight split of MujocoBackend._run_slot_python).
+        drag_c: 0.5 rho S_FP [kg/m]. wind: (3,) world wind [m/s]. lead_s: Reference
+            acceleration preview [s].
+        layout: (n, LAYOUT_WIDTH) int64 MjData indices of the chunk's drones.
+        mj_arrays: (qpos, qvel, ctrl, qfrc_applied, sensordata) of the chunk's MjData.
+        controller: (plan, params, memory, reference sample, thrust commands, diagnostics,
+            saturated, yaw reference): the chunk's rows of CompiledReference.plan_array and of
+            the CompiledController arrays (see CompiledController.control_step).
+        power: (params, scratch (3, n, 4), induced, axial, profile, induced velocity, vortex
+            flags, shaft, unclamped, energy, unclamped energy, vortex time): the chunk's rows
+            of the CompiledRotorPower buffers (warm-started from the induced velocity).
+        work: (state (n, STATE_WIDTH), sensors (3, n, 4), held (n, HELD_WIDTH)) scratch.
+        arrival_s: (n,) reference arrival times [s] (t0 for inactive drones).
+        totals: (n, SLOT_WIDTH) accumulators. terms: (n, 3, 4) per-rotor power sums [W].
+        status: (3,) float64: on failure (drone row, control period index, tilt [rad]).
+
+    Returns:
+        SLOT_OK, or SLOT_NON_FINITE / SLOT_TILTED (the kernel stops at the failure).
+    """
+    _check_slot_arrays(
+        layout,
+        mj_arrays,
+        work,
+        arrival_s,
+        totals,
+        terms,
+        status,
+        steps_per_control,
+        steps_per_sample,
+    )
+    sensordata = mj_arrays[4]
+    for s in range(step_begin, step_end):
+        if s % steps_per_control == 0:
+            step = s // steps_per_control
+            code = _start_control_period(
+                step,
+                t0_s + step * period_s,
+                period_s,
+                first_arrival_s,
+                last_arrival_s,
+                drag_c,
+                wind,
+                lead_s,
+                layout,
+                mj_arrays,
+                controller,
+                work,
+                arrival_s,
+                totals,
+                status,
+            )
+            if code != SLOT_OK:
+                status[1] = step
+                return code
+        _call_mj_step(mj_step_function, model_address, data_address)
+        if (s + 1) % steps_per_sample == 0:
+            _sample_power(sample_dt_s, layout, sensordata, power, work, totals, terms)
+    if finish:
+        state, _, held = work
+        bad = _read_state(layout, mj_arrays[0], mj_arrays[1], state)
+        if bad >= 0:
+            status[0] = bad
+            status[1] = step_end // steps_per_control
+            return SLOT_NON_FINITE
+        _add_drag_work(state, held, totals)
+    return SLOT_OK
 
 
 # --- Python API -------------------------------------------------------------------------------

@@ -7,7 +7,10 @@ speed V, acceleration limit a_max). One vectorised cascaded PID call serves ever
 every world at ``control_hz`` with a zero-order hold over k physics steps
 (``mj_step(nstep=k)``); MuJoCo integrates the rigid bodies at the model's 500 Hz with the
 motors' first-order lag. Fuselage drag F = -0.5 rho S_FP |v - w| (v - w) acts at each centre
-of mass through ``xfrc_applied`` (held over the control period, like the motor commands).
+of mass (held over the control period, like the motor commands). It is written as the
+generalised force of the free joint's translational dofs (``qfrc_applied``): with the centre of
+mass at the body origin (checked) that is exactly an ``xfrc_applied`` force at the centre of
+mass, without MuJoCo's per-body Jacobian for ``xfrc_applied`` (about 10 % of an 8-drone step).
 
 Energy: after every control period the rotor thrusts (actuator force after the lag) and the
 rotor-hub velocities (velocimeters, wind removed) are fed to the rotor power model
@@ -16,24 +19,34 @@ is added to the slot energy. MuJoCo evaluates sensors at the start of each physi
 the sample read after ``mj_step(nstep=2)`` belongs to the middle of the 2-step control period
 (midpoint rule). Sampling after every physics step instead (``power_every_physics_step=True``)
 changes slot energies by less than 0.01 % (measured in tests/test_mujoco_backend.py) for twice
-the Python work, so the default samples once per control period. Energy spent before the
+the power evaluations, so the default samples once per control period. Energy spent before the
 reference reaches the waypoint is flight energy, the rest hover energy (split inside the
 control period that contains the arrival).
 
-Hot path: with ``compiled=True`` (default) the reference, controller and rotor power run as
-numba kernels (:mod:`maup_mj.compiled`, the same math as the NumPy classes); MjData blocks are
-read and written through strided views, not fancy indexing. Layout: the drones are simulated
-in "physics chunks", each one :class:`mujoco.MjModel` of up to ``drones_per_model`` drones
-with its own :class:`mujoco.MjData`. MuJoCo's site transmission costs O(n_actuators x n_dofs)
-per step, so one model of 64 drones steps at about 350k drone-steps/s on this machine while
-models of 8 drones reach about 840k (``maup-mj bench physics`` prints both layouts).
+Hot path: with ``compiled=True`` (default) the whole slot loop runs in compiled code,
+:func:`maup_mj.compiled.fused_slot_kernel`: state read and checks, drag bookkeeping, reference,
+cascaded PID and mixer, motor and drag writes, MuJoCo's C ``mj_step`` (called through its
+address from numba) and the rotor power, so Python runs once per physics chunk and slot, or
+once per chunk and observer segment when an observer is given (every chunk reaches the observer
+time before the observer is called). :meth:`MujocoBackend._run_slot_python` is the same loop in
+Python, kept as the readable reference (``compiled=False`` runs it on the NumPy classes);
+tests/test_fused_slot.py checks that the compiled loop reproduces it bit for bit on the numba
+kernels and to ~1e-9 on the NumPy classes. MuJoCo warnings are checked at every slot's start
+and end, as in the Python loop. The kernels release the GIL, so ``threads > 1`` steps the
+chunks in parallel. Layout: the drones are simulated in "physics chunks", each one
+:class:`mujoco.MjModel` of up to ``drones_per_model`` drones with its own
+:class:`mujoco.MjData`. MuJoCo's site transmission costs O(n_actuators x n_dofs) per step, so
+one model of 64 drones steps at about 350k drone-steps/s on this machine while models of 8
+drones reach about 840k (``maup-mj bench physics`` prints both layouts).
 ``drones_per_model=None`` puts every world into one model.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -149,7 +162,7 @@ class _Chunk:
     qvel: _Field  # (n, 6)
     ctrl: _Field  # (n, 4)
     act: _Field  # (n, 4)
-    drag: _Field  # (n, 3): force part of xfrc_applied
+    drag: _Field  # (n, 3): qfrc_applied of the free joints' translational dofs
     hub_velocity: _Field  # (n, 4, 3) velocimeters
     thrust: _Field  # (n, 4) actuatorfrc sensors
     warnings: object
@@ -158,6 +171,28 @@ class _Chunk:
     @property
     def model(self) -> mujoco.MjModel:
         return self.swarm.model
+
+
+@dataclass(frozen=True)
+class _FusedChunk:
+    """Arguments of :func:`maup_mj.compiled.fused_slot_kernel` for one physics chunk.
+
+    The tuples hold views (MjData buffers, rows of the controller, reference and rotor power
+    arrays) that stay valid for the backend's lifetime, so they are built once.
+    """
+
+    drones: slice
+    model_address: int
+    data_address: int
+    layout: np.ndarray  # (n, LAYOUT_WIDTH) int64
+    mj_arrays: tuple[np.ndarray, ...]
+    controller: tuple[np.ndarray, ...]
+    power: tuple[np.ndarray, ...]
+    work: tuple[np.ndarray, ...]
+    arrival_s: np.ndarray
+    totals: np.ndarray
+    terms: np.ndarray
+    status: np.ndarray
 
 
 class MujocoBackend:
@@ -179,10 +214,15 @@ class MujocoBackend:
             chunk; a world larger than this gets a chunk of its own); None: one model.
         power_every_physics_step: Evaluate the rotor power after every physics step instead
             of once per control period (slower; for accuracy checks).
-        compiled: Run the reference, controller and rotor power through the numba kernels of
-            :mod:`maup_mj.compiled` (same math as the NumPy classes, checked to 1e-9 by
-            tests/test_compiled.py and tests/test_mujoco_backend.py); False runs the NumPy
-            reference implementations.
+        compiled: Run the whole slot loop in compiled code
+            (:func:`maup_mj.compiled.fused_slot_kernel`: reference, controller, drag, MuJoCo's
+            C ``mj_step`` and rotor power, one call per physics chunk and observer segment;
+            same math as the NumPy classes, checked to 1e-9 by tests/test_fused_slot.py,
+            tests/test_compiled.py and tests/test_mujoco_backend.py); False runs the Python
+            slot loop on the NumPy reference implementations.
+        threads: Worker threads that step the physics chunks of the compiled slot loop in
+            parallel (the kernels release the GIL); 1 steps them one after another. Results
+            do not depend on it.
 
     Attributes:
         swarm: Swarm model of the first physics chunk (all worlds when there is one chunk;
@@ -212,6 +252,7 @@ class MujocoBackend:
         drones_per_model: int | None = DEFAULT_DRONES_PER_MODEL,
         power_every_physics_step: bool = False,
         compiled: bool = True,
+        threads: int = 1,
     ) -> None:
         if not isinstance(config, MAUPConfig):
             raise ValueError(f"config must be a MAUPConfig, got {type(config).__name__}")
@@ -240,6 +281,9 @@ class MujocoBackend:
             raise ValueError(
                 f"drones_per_model must be an int >= 1 or None, got {drones_per_model!r}"
             )
+
+        if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+            raise ValueError(f"threads must be an int >= 1, got {threads!r}")
 
         self.config = config
         self.n_worlds = int(n_worlds)
@@ -299,6 +343,8 @@ class MujocoBackend:
             newton_steps=INDUCED_NEWTON_STEPS,
         )
         props = vehicle.to_controller(self.drag_coefficient_kgpm)
+        self.threads = int(threads)
+        self._thread_pool: ThreadPoolExecutor | None = None
         self.compiled = bool(compiled)
         if self.compiled:
             from maup_mj.compiled import CompiledController, CompiledReference, CompiledRotorPower
@@ -318,6 +364,9 @@ class MujocoBackend:
         self._thrust_buffer = np.zeros((n, vehicle.n_rotors))
         self._physics_steps = 0
         self._is_reset = False
+        self._fused_slot = False
+        if self.compiled:
+            self._build_fused_chunks()
 
     def _build_chunks(
         self, worlds_per_chunk: int, arena: object | None, camera_fovy_deg: float | None
@@ -345,7 +394,6 @@ class MujocoBackend:
             count = worlds * self.n_uavs
             offset = first_world * self.n_uavs
             rotors = swarm.actuator_ids.shape[-1]
-            force_index = swarm.body_ids.reshape(count, 1) * 6 + np.arange(3)
             chunks.append(
                 _Chunk(
                     swarm=swarm,
@@ -355,7 +403,7 @@ class MujocoBackend:
                     qvel=_Field(data.qvel, swarm.qvel_index.reshape(count, 6)),
                     ctrl=_Field(data.ctrl, swarm.actuator_ids.reshape(count, rotors)),
                     act=_Field(data.act, swarm.act_index.reshape(count, rotors)),
-                    drag=_Field(data.xfrc_applied.reshape(-1), force_index),
+                    drag=_Field(data.qfrc_applied, swarm.qvel_index.reshape(count, 6)[:, :3]),
                     hub_velocity=_Field(
                         data.sensordata, swarm.velocimeter_index.reshape(count, rotors, 3)
                     ),
@@ -367,6 +415,100 @@ class MujocoBackend:
             )
             first_world += worlds
         return chunks
+
+    def _build_fused_chunks(self) -> None:
+        """Prepare the compiled slot loop (:func:`maup_mj.compiled.fused_slot_kernel`).
+
+        Falls back to the Python loop over the same compiled kernels (with a warning) when
+        MuJoCo's C library cannot be located.
+        """
+        from maup_mj import compiled as kernels
+
+        try:
+            self._mj_step_address = kernels.mj_step_address()
+        except (RuntimeError, OSError, AttributeError) as error:
+            warnings.warn(
+                f"compiled slot loop unavailable ({error}); using the Python slot loop",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return
+        if self.vehicle.n_rotors != 4:
+            return  # the compiled controller and mixer are written for 4 rotors
+        n, rotors = self._n, self.vehicle.n_rotors
+        self._lead_s = float(self.reference.acceleration_lead_s)
+        self._slot_totals = np.zeros((n, kernels.SLOT_WIDTH))
+        self._slot_terms = np.zeros((n, 3, rotors))
+        self._arrival_s = np.zeros(n)
+        controller, power = self.controller, self._compiled_power
+        fused = []
+        for chunk in self._chunks:
+            rows = chunk.drones
+            count = rows.stop - rows.start
+            data = chunk.data
+            layout = np.concatenate(
+                [
+                    chunk.qpos.index,
+                    chunk.qvel.index,
+                    chunk.ctrl.index,
+                    chunk.drag.index,
+                    chunk.hub_velocity.index.reshape(count, 3 * rotors),
+                    chunk.thrust.index,
+                ],
+                axis=1,
+            )
+            if layout.shape[1] != kernels.LAYOUT_WIDTH:
+                raise ValueError(f"unexpected MjData layout width {layout.shape[1]}")
+            fused.append(
+                _FusedChunk(
+                    drones=rows,
+                    model_address=int(chunk.model._address),
+                    data_address=int(data._address),
+                    layout=np.ascontiguousarray(layout, dtype=np.int64),
+                    mj_arrays=(
+                        data.qpos,
+                        data.qvel,
+                        data.ctrl,
+                        data.qfrc_applied,
+                        data.sensordata,
+                    ),
+                    controller=(
+                        self.reference.plan_array[rows],
+                        controller.params,
+                        controller.memory[rows],
+                        controller.reference_buffer[rows],
+                        self._thrust_command[rows],
+                        controller.diagnostics[rows],
+                        controller.saturated[rows],
+                        self._yaw_ref[rows],
+                    ),
+                    power=(
+                        power.params,
+                        np.zeros((3, count, rotors)),
+                        power.induced_w[rows],
+                        power.axial_w[rows],
+                        power.profile_w[rows],
+                        power.induced_velocity_mps[rows],
+                        power.vortex_ring[rows],
+                        power.shaft_w[rows],
+                        power.unclamped_w[rows],
+                        power.energy_j[rows],
+                        power.unclamped_energy_j[rows],
+                        power.vortex_ring_time_s[rows],
+                    ),
+                    work=(
+                        np.zeros((count, kernels.STATE_WIDTH)),
+                        np.zeros((3, count, rotors)),
+                        np.zeros((count, kernels.HELD_WIDTH)),
+                    ),
+                    arrival_s=self._arrival_s[rows],
+                    totals=self._slot_totals[rows],
+                    terms=self._slot_terms[rows],
+                    status=np.zeros(3),
+                )
+            )
+        self._fused_chunks = fused
+        self._fused_slot = True
 
     # ----------------------------------------------------------------------------- accessors
 
@@ -451,6 +593,7 @@ class MujocoBackend:
             chunk.ctrl.write(hover)
             chunk.act.write(hover)
             data.xfrc_applied[:] = 0.0
+            data.qfrc_applied[:] = 0.0
             mujoco.mj_forward(model, data)
             chunk.warning_count = int(np.sum(chunk.warnings.number))
         self.controller.reset()
@@ -558,7 +701,10 @@ class MujocoBackend:
         )
 
     def close(self) -> None:
-        """Nothing to release (MuJoCo frees its memory with the objects)."""
+        """Stop the worker threads, if any (MuJoCo frees its memory with the objects)."""
+        if self._thread_pool is not None:
+            self._thread_pool.shutdown()
+            self._thread_pool = None
 
     # ----------------------------------------------------------------------------- internals
 
@@ -618,6 +764,139 @@ class MujocoBackend:
         observer_steps: int,
     ) -> dict[str, np.ndarray]:
         """The hot loop: control, physics and power sampling for one slot."""
+        if self._fused_slot:
+            return self._run_slot_fused(t0, arrival, observer, observer_steps)
+        return self._run_slot_python(t0, arrival, observer, observer_steps)
+
+    def _run_slot_fused(
+        self,
+        t0: float,
+        arrival: np.ndarray,
+        observer: Callable[[float], None] | None,
+        observer_steps: int,
+    ) -> dict[str, np.ndarray]:
+        """:meth:`_run_slot_python` in compiled code: one kernel call per chunk and segment.
+
+        A segment runs up to the next observer time (the whole slot without an observer);
+        every chunk finishes the segment before the observer sees them, so the observer
+        finds all chunks at the same simulated time, as in the Python loop.
+        """
+        from maup_mj import compiled as kernels
+
+        k = self.physics_steps_per_control
+        total = k * self.control_steps_per_slot
+        steps_per_sample = 1 if self.power_every_physics_step else k
+        sample_dt = self.control_period_s / (k // steps_per_sample)
+        power = self._compiled_power
+        power.reset_energy()
+        totals, terms = self._slot_totals, self._slot_terms
+        totals.fill(0.0)
+        terms.fill(0.0)
+        self._arrival_s[:] = arrival
+        timing = (
+            k,
+            steps_per_sample,
+            float(t0),
+            self.control_period_s,
+            sample_dt,
+            float(arrival.min()),
+            float(arrival.max()),
+            self.drag_coefficient_kgpm,
+            self.wind_mps,
+            self._lead_s,
+        )
+        stops: list[int] = []
+        if observer_steps:
+            first = observer_steps - self._physics_steps % observer_steps
+            stops = list(range(first, total + 1, observer_steps))
+        ends = stops if stops and stops[-1] == total else [*stops, total]
+        begin = 0
+        for end in ends:
+            self._run_fused_segment(begin, end, False, timing, t0)
+            self._physics_steps += end - begin
+            begin = end
+            if observer is not None and self._physics_steps % observer_steps == 0:
+                observer(self.time_s)
+        self._run_fused_segment(total, total, True, timing, t0)
+        self._check_warnings(t0 + self.control_steps_per_slot * self.control_period_s, t0)
+
+        self._induced_guess[:] = power.induced_velocity_mps
+        flight = totals[:, kernels.SLOT_FLIGHT] * sample_dt
+        energy = power.energy_j.copy()
+        hover = np.maximum(energy - flight, 0.0)
+        return {
+            "flight": energy - hover,
+            "hover": hover,
+            "induced": terms[:, kernels.TERM_INDUCED].sum(axis=1) * sample_dt,
+            "profile": terms[:, kernels.TERM_PROFILE].sum(axis=1) * sample_dt,
+            "axial": terms[:, kernels.TERM_AXIAL].sum(axis=1) * sample_dt,
+            "drag": totals[:, kernels.SLOT_DRAG].copy(),
+            "peak_power": totals[:, kernels.SLOT_PEAK_POWER].copy(),
+            "peak_tilt": totals[:, kernels.SLOT_PEAK_TILT].copy(),
+            "saturation": totals[:, kernels.SLOT_SATURATED] * self.control_period_s,
+            "vortex": power.vortex_ring_time_s.copy(),
+        }
+
+    def _run_fused_segment(
+        self, begin: int, end: int, finish: bool, timing: tuple, t0: float
+    ) -> None:
+        """Physics steps [begin, end) of the slot in every chunk; raise on a divergence.
+
+        When chunks fail, the error names the failure the Python loop would meet first: the
+        earliest control period, a non-finite state before a tilt, then the lowest drone
+        index (the largest tilt among tilted drones).
+        """
+        from maup_mj import compiled as kernels
+
+        def run(chunk: _FusedChunk) -> int:
+            return kernels.fused_slot_kernel(
+                self._mj_step_address,
+                chunk.model_address,
+                chunk.data_address,
+                begin,
+                end,
+                finish,
+                *timing,
+                chunk.layout,
+                chunk.mj_arrays,
+                chunk.controller,
+                chunk.power,
+                chunk.work,
+                chunk.arrival_s,
+                chunk.totals,
+                chunk.terms,
+                chunk.status,
+            )
+
+        chunks = self._fused_chunks
+        if self.threads > 1 and len(chunks) > 1 and end > begin:
+            if self._thread_pool is None:
+                self._thread_pool = ThreadPoolExecutor(
+                    min(self.threads, len(chunks)), thread_name_prefix="maup-mj-physics"
+                )
+            codes = list(self._thread_pool.map(run, chunks))
+        else:
+            codes = [run(chunk) for chunk in chunks]
+        failures = []
+        for chunk, code in zip(chunks, codes, strict=True):
+            if code != kernels.SLOT_OK:
+                row, step, tilt = chunk.status
+                tilted = code == kernels.SLOT_TILTED
+                index = chunk.drones.start + int(row)
+                failures.append((int(step), tilted, -tilt if tilted else 0.0, index))
+        if failures:
+            step, tilted, _, index = min(failures)
+            reason = "tilted past 90 deg" if tilted else "has a non-finite position or velocity"
+            self._raise_diverged(t0 + step * self.control_period_s, t0, index, reason)
+
+    def _run_slot_python(
+        self,
+        t0: float,
+        arrival: np.ndarray,
+        observer: Callable[[float], None] | None,
+        observer_steps: int,
+    ) -> dict[str, np.ndarray]:
+        """The slot loop in Python (the readable reference of :meth:`_run_slot_fused`)."""
         n = self._n
         rotors = self.vehicle.n_rotors
         drag_c = self.drag_coefficient_kgpm
@@ -658,7 +937,7 @@ class MujocoBackend:
             position = qpos[:, :3]
             if previous_position is not None:
                 # The drag force was constant over the period: its work is F . displacement.
-                drag_loss -= np.einsum("ni,ni->n", drag, position - previous_position)
+                drag_loss -= _row_dot(drag, position - previous_position)
             previous_position = np.array(position)
             velocity = qvel[:, :3]
             if compiled:
@@ -681,9 +960,7 @@ class MujocoBackend:
             if tilt.max() > 0.5 * math.pi:
                 self._raise_diverged(t, t0, int(np.argmax(tilt)), "tilted past 90 deg")
             air = velocity - wind if has_wind else velocity
-            np.multiply(
-                air, (-drag_c * np.sqrt(np.einsum("ni,ni->n", air, air)))[:, None], out=drag
-            )
+            np.multiply(air, (-drag_c * np.sqrt(_row_dot(air, air)))[:, None], out=drag)
             self._write_controls(thrust_command, drag)
             np.maximum(peak_tilt, tilt, out=peak_tilt)
             saturated_steps += saturated
@@ -736,7 +1013,7 @@ class MujocoBackend:
         qpos, qvel = self._state()
         self._check_state(qpos, qvel, t_end, t0)
         self._check_warnings(t_end, t0)
-        drag_loss -= np.einsum("ni,ni->n", drag, qpos[:, :3] - previous_position)
+        drag_loss -= _row_dot(drag, qpos[:, :3] - previous_position)
         flight *= sample_dt
         if compiled:
             self._induced_guess[:] = power.induced_velocity_mps
@@ -802,6 +1079,15 @@ class MujocoBackend:
                     f"warning(s) {kinds} (counts {numbers[numbers > 0].tolist()}) in physics "
                     f"model {index} (worlds {first}..)"
                 )
+
+
+def _row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of two (N, 3) arrays, summed left to right.
+
+    Unlike ``np.einsum`` (whose summation order depends on memory layout and CPU), this
+    rounds exactly like the compiled slot loop.
+    """
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
 def _check_positive(name: str, value: object, unit: str) -> None:

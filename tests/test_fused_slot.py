@@ -1,0 +1,301 @@
+"""The compiled slot loop (fused_slot_kernel) flies the same slots as the Python loops.
+
+Three implementations of :meth:`MujocoBackend.fly_slot` are compared: the default compiled
+loop (one kernel call per physics chunk and observer segment, MuJoCo stepped from compiled
+code), the Python loop over the same numba kernels (``_fused_slot = False``, which must agree
+bit for bit in the physics state) and the Python loop over the NumPy reference classes
+(``compiled=False``, to ~1e-9).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from maup_mj.controllers.gains import AttitudeGains, ControllerGains
+
+from maup_mj import compiled as kernels
+from maup_mj.backend import SlotResult
+from maup_mj.mujoco_backend import EXTRA_KEYS, MujocoBackend, SimulationDivergedError
+from maup_mj.params import MAUPConfig
+
+TWO_UAVS = MAUPConfig()
+ONE_UAV = MAUPConfig().with_scenario(n_uavs=1)
+RTOL = 1e-9
+ATOL = 1e-9
+
+# Per slot: a waypoint offset for each of 3 worlds x 2 drones [m] and who is active.
+OFFSETS_M = np.array(
+    [
+        [[[30.0, 10.0], [-12.0, 0.0]], [[0.0, 0.0], [5.0, 25.0]], [[-20.0, -20.0], [0.0, 8.0]]],
+        [[[0.0, 0.0], [0.0, 0.0]], [[15.0, 0.0], [0.0, 0.0]], [[0.0, -35.0], [3.0, 3.0]]],
+        [[[-25.0, 5.0], [12.0, 0.0]], [[0.0, 0.0], [-5.0, -25.0]], [[20.0, 20.0], [0.0, 0.0]]],
+    ]
+)
+ACTIVE = np.array(
+    [
+        [[True, True], [False, True], [True, True]],
+        [[True, True], [True, False], [True, True]],
+        [[True, False], [True, True], [False, True]],
+    ]
+)
+
+
+def _implementation(backend: MujocoBackend, name: str) -> MujocoBackend:
+    if name == "python-compiled":
+        backend._fused_slot = False
+    assert backend._fused_slot == (name == "fused")
+    return backend
+
+
+def _fly(
+    name: str,
+    *,
+    wind_mps: tuple[float, float, float] = (3.0, -1.5, 0.0),
+    observer_period_s: float | None = 0.1,
+    power_every_physics_step: bool = False,
+    threads: int = 1,
+    slots: int = 3,
+) -> tuple[list[SlotResult], list[float], np.ndarray, np.ndarray]:
+    """Fly ``slots`` slots of 3 worlds x 2 drones in 3 physics chunks (one world each).
+
+    Returns the slot results, the observer times, the positions every observer call saw and
+    the final MjData qpos of every chunk.
+    """
+    backend = MujocoBackend(
+        TWO_UAVS,
+        3,
+        drones_per_model=2,
+        compiled=name != "numpy",
+        wind_mps=wind_mps,
+        power_every_physics_step=power_every_physics_step,
+        threads=threads,
+    )
+    _implementation(backend, name)
+    assert backend.n_physics_models == 3
+    start = np.array([[100.0, 100.0], [150.0, 100.0]]) + np.array([[[0.0, 0.0]], [[0.0, 40.0]]])
+    start = np.concatenate([start, start[:1] + np.array([60.0, 0.0])])
+    backend.reset(start)
+    times: list[float] = []
+    seen: list[np.ndarray] = []
+
+    def observe(t_s: float) -> None:
+        times.append(t_s)
+        seen.append(backend.positions_m())
+
+    results = []
+    for slot in range(slots):
+        observer = observe if observer_period_s is not None else None
+        results.append(
+            backend.fly_slot(
+                start + OFFSETS_M[slot % 3],
+                ACTIVE[slot % 3],
+                observer=observer,
+                observer_period_s=observer_period_s,
+            )
+        )
+    qpos = np.concatenate([np.array(data.qpos) for data in backend.datas])
+    backend.close()
+    return results, times, np.array(seen), qpos
+
+
+def _assert_same_slots(
+    fast: list[SlotResult], reference: list[SlotResult], rtol: float, atol: float = ATOL
+) -> None:
+    """Every field and extra of every slot within rtol / atol (0, 0: identical)."""
+    assert len(fast) == len(reference)
+    for slot, (a, b) in enumerate(zip(fast, reference, strict=True)):
+        where = f"slot {slot}"
+        np.testing.assert_allclose(a.position_m, b.position_m, rtol=0, atol=atol, err_msg=where)
+        np.testing.assert_allclose(a.velocity_mps, b.velocity_mps, rtol=0, atol=atol, err_msg=where)
+        for field in ("energy_flight_j", "energy_hover_j", "flight_time_s", "hover_time_s"):
+            np.testing.assert_allclose(
+                getattr(a, field), getattr(b, field), rtol=rtol, atol=atol, err_msg=where
+            )
+        assert set(a.extras) == set(b.extras) == set(EXTRA_KEYS)
+        for key in EXTRA_KEYS:
+            np.testing.assert_allclose(
+                a.extras[key], b.extras[key], rtol=rtol, atol=atol, err_msg=f"{where} {key}"
+            )
+
+
+@pytest.fixture(scope="module")
+def fused_run() -> tuple[list[SlotResult], list[float], np.ndarray, np.ndarray]:
+    return _fly("fused")
+
+
+def test_fused_loop_equals_numpy_reference(fused_run) -> None:
+    """Hops, holds, inactive drones, wind and an observer over 3 slots, to ~1e-9."""
+    results, times, seen, qpos = fused_run
+    ref_results, ref_times, ref_seen, ref_qpos = _fly("numpy")
+    _assert_same_slots(results, ref_results, RTOL)
+    np.testing.assert_allclose(times, ref_times, rtol=0, atol=1e-12)
+    assert len(times) == 3 * 40
+    np.testing.assert_allclose(seen, ref_seen, rtol=0, atol=ATOL)
+    np.testing.assert_allclose(qpos, ref_qpos, rtol=0, atol=ATOL)
+    # The slots did fly: hops in flight energy, inactive drones report zeros.
+    assert results[0].energy_flight_j[0, 0] > 100.0
+    assert np.all(results[0].energy_j[1, 0] == 0.0)
+    assert results[0].extras["peak_tilt_deg"][0, 0] > 10.0
+
+
+def test_fused_loop_equals_python_loop_bit_for_bit(fused_run) -> None:
+    """Same kernels, same operation order: identical physics state, totals to rounding."""
+    results, times, seen, qpos = fused_run
+    loop_results, loop_times, loop_seen, loop_qpos = _fly("python-compiled")
+    np.testing.assert_array_equal(qpos, loop_qpos)
+    np.testing.assert_array_equal(seen, loop_seen)
+    assert times == loop_times
+    _assert_same_slots(results, loop_results, 0.0, 0.0)
+
+
+def test_threads_do_not_change_results(fused_run) -> None:
+    results, times, seen, qpos = fused_run
+    threaded, threaded_times, threaded_seen, threaded_qpos = _fly("fused", threads=2)
+    np.testing.assert_array_equal(qpos, threaded_qpos)
+    np.testing.assert_array_equal(seen, threaded_seen)
+    assert times == threaded_times
+    _assert_same_slots(results, threaded, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "observer_period_s",
+    [0.002, 0.006, None],
+    ids=["every-physics-step", "mid-control-period", "no-observer"],
+)
+def test_observer_segments_split_control_periods(observer_period_s: float | None) -> None:
+    """Segments ending inside a control period resume it (held commands, drag, wind)."""
+    fused = _fly("fused", observer_period_s=observer_period_s, slots=1)
+    loop = _fly("python-compiled", observer_period_s=observer_period_s, slots=1)
+    np.testing.assert_array_equal(fused[3], loop[3])
+    np.testing.assert_array_equal(fused[2], loop[2])
+    assert fused[1] == loop[1]
+    physics_steps = 2000  # 4 s of 2 ms steps
+    expected = 0 if observer_period_s is None else physics_steps // round(observer_period_s / 0.002)
+    assert len(fused[1]) == expected
+    _assert_same_slots(fused[0], loop[0], 0.0, 0.0)
+
+
+def test_power_every_physics_step_equals_numpy_reference() -> None:
+    fused = _fly("fused", power_every_physics_step=True, observer_period_s=None, slots=1)
+    reference = _fly("numpy", power_every_physics_step=True, observer_period_s=None, slots=1)
+    _assert_same_slots(fused[0], reference[0], RTOL)
+
+
+def test_calm_air_equals_numpy_reference() -> None:
+    fused = _fly("fused", wind_mps=(0.0, 0.0, 0.0), observer_period_s=None, slots=2)
+    reference = _fly("numpy", wind_mps=(0.0, 0.0, 0.0), observer_period_s=None, slots=2)
+    _assert_same_slots(fused[0], reference[0], RTOL)
+
+
+def test_fused_loop_is_the_default() -> None:
+    assert MujocoBackend(ONE_UAV)._fused_slot
+    assert not MujocoBackend(ONE_UAV, compiled=False)._fused_slot
+    with pytest.raises(ValueError, match="threads"):
+        MujocoBackend(ONE_UAV, threads=0)
+
+
+# ------------------------------------------------------------------------------ divergence
+
+
+def _diverge(name: str, poison: list[tuple[int, int]], gains: ControllerGains | None = None) -> str:
+    """The error message of a slot whose drones (world, drone) in ``poison`` get NaN speed."""
+    backend = MujocoBackend(TWO_UAVS, 3, drones_per_model=2, compiled=name != "numpy", gains=gains)
+    _implementation(backend, name)
+    start = backend.reset(np.full((3, 2, 2), 100.0) + np.arange(2)[:, None] * 20.0)
+    for world, drone in poison:
+        chunk = backend._chunks[world]
+        chunk.data.qvel[chunk.swarm.qvel_index[0, drone, 1]] = np.nan
+    target = start[..., :2] + (10.0 if gains is not None else 0.0)
+    with pytest.raises(SimulationDivergedError) as error:
+        backend.fly_slot(target, np.ones((3, 2), dtype=bool))
+    return str(error.value)
+
+
+@pytest.mark.parametrize("poison", [[(2, 1)], [(2, 0), (1, 1)]], ids=["one", "two-chunks"])
+def test_non_finite_state_names_the_same_drone_as_the_reference(poison) -> None:
+    message = _diverge("fused", poison)
+    first_world, first_drone = min(poison)
+    assert f"world {first_world}, drone {first_drone}" in message
+    assert "non-finite position or velocity" in message
+    assert "t = 0.000 s" in message
+    assert message == _diverge("numpy", poison)
+
+
+def test_tilt_divergence_gives_the_reference_message() -> None:
+    gains = ControllerGains(
+        attitude=AttitudeGains(kp_roll_pitch_per_s=200.0, max_rate_roll_pitch_radps=100.0)
+    )
+    message = _diverge("fused", [], gains)
+    assert "tilted past 90 deg" in message
+    assert message == _diverge("python-compiled", [], gains)
+    assert message == _diverge("numpy", [], gains)
+
+
+def test_mujoco_warning_raised_inside_the_kernel_is_reported() -> None:
+    """A warning counted while the kernel steps (a bad control) surfaces at the slot end."""
+    backend = MujocoBackend(ONE_UAV)
+    start = backend.reset(np.array([[[100.0, 100.0]]]))
+
+    def poison_controls(t_s: float) -> None:
+        if abs(t_s - 1.002) < 1e-9:  # mid control period: the kernel does not rewrite ctrl
+            backend.data.ctrl[0] = np.nan  # MuJoCo zeroes a bad control and counts a warning
+
+    with pytest.raises(SimulationDivergedError, match="mjWARN_BADCTRL"):
+        backend.fly_slot(
+            start[..., :2], np.ones((1, 1), bool), observer=poison_controls, observer_period_s=0.002
+        )
+
+
+# ---------------------------------------------------------------------------------- kernel
+
+
+def test_kernel_rejects_an_index_outside_mjdata() -> None:
+    backend = MujocoBackend(ONE_UAV)
+    backend.reset(np.array([[[100.0, 100.0]]]))
+    chunk = backend._fused_chunks[0]
+    layout = chunk.layout.copy()
+    layout[0, kernels.LAYOUT_THRUST] = chunk.mj_arrays[4].shape[0]
+    with pytest.raises(ValueError, match="outside its MjData array"):
+        kernels.fused_slot_kernel(
+            backend._mj_step_address,
+            chunk.model_address,
+            chunk.data_address,
+            0,
+            2,
+            False,
+            2,
+            2,
+            0.0,
+            0.004,
+            0.004,
+            0.0,
+            0.0,
+            0.01,
+            backend.wind_mps,
+            0.0,
+            layout,
+            chunk.mj_arrays,
+            chunk.controller,
+            chunk.power,
+            chunk.work,
+            chunk.arrival_s,
+            chunk.totals,
+            chunk.terms,
+            chunk.status,
+        )
+    assert backend.time_s == 0.0  # nothing was stepped
+
+
+def test_mj_step_address_is_the_bindings_mj_step() -> None:
+    """Stepping through the address equals mujoco.mj_step bit for bit (MjData state)."""
+    datas = []
+    for fused in (True, False):
+        backend = MujocoBackend(ONE_UAV)
+        backend._fused_slot = fused
+        start = backend.reset(np.array([[[100.0, 100.0]]]))
+        backend.fly_slot(start[..., :2] + np.array([8.0, -3.0]), np.ones((1, 1), bool))
+        datas.append(backend.data)
+    for field in ("qpos", "qvel", "act", "qacc", "sensordata"):
+        np.testing.assert_array_equal(getattr(datas[0], field), getattr(datas[1], field))
+    assert datas[0].time == datas[1].time == pytest.approx(4.0)
+    assert kernels.mj_step_address() == kernels.mj_step_address() > 0
