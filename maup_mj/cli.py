@@ -24,6 +24,8 @@ from maup_mj.registry import load_policy, policy_names
 _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.demo", "add_demo_command"),
     ("maup_mj.train.trainer", "add_train_command"),
+    ("maup_mj.train.prune", "add_prune_command"),
+    ("maup_mj.train.export", "add_export_command"),
     ("maup_mj.train.size", "add_size_command"),
     ("maup_mj.video", "add_render_command"),
     ("maup_mj.validation", "add_validate_energy_command"),

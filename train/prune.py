@@ -1,0 +1,459 @@
+"""Tiny MAUP pruning: ``maup-mj prune``, fine-grained L1 magnitude pruning of the actors.
+
+Connections (weights, not biases) of every UAV's actor are zeroed by magnitude with
+``torch.nn.utils.prune``:
+
+* scope "layer": each layer of each UAV's actor loses exactly round(s n) of its n weights
+  (:class:`MemberL1Unstructured`, a ``BasePruningMethod`` that ranks within each agent's
+  slice of the stacked ensemble weight);
+* scope "global": one magnitude threshold over all actor layers of all UAVs
+  (``prune.global_unstructured`` with ``L1Unstructured``), round(s N) weights in total.
+
+Schedules: "oneshot" prunes to the target once, then fine-tunes; "gradual" follows Zhu &
+Gupta (2017), s_k = s_f (1 - (1 - k / n)^3) for k = 1..n, fine-tuning between steps. Each
+step ranks the current weights (earlier zeros rank lowest, so masks are nested). Before
+every step and before saving, the masks are made permanent with ``prune.remove``.
+
+Only the actors are pruned (they are what flies); the critics stay dense. During
+fine-tuning the target actor carries the same masks as the actor, so soft updates keep it
+exactly as sparse; after each pruning step it is re-synchronised to the pruned actor.
+
+``--sweep 0,0.5,0.8,0.9,0.95`` prunes the checkpoint to each sparsity and writes
+``sweep.csv`` and ``sweep.png``: energy ratio to the lower bound, nonzeros and storage bytes
+(float32 dense, int8 dense, int8 CSR; :func:`maup_mj.train.size.layer_bytes`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from maup_mj.train.arguments import add_dataclass_arguments, dataclass_from_namespace
+from maup_mj.train.buffer import ReplayBuffer
+from maup_mj.train.checkpoint import checkpoint_config, load_checkpoint, save_checkpoint
+from maup_mj.train.maddpg import MADDPG
+from maup_mj.train.networks import Actor
+from maup_mj.train.size import network_bytes
+from torch.nn.utils import prune
+
+SCHEDULES = ("oneshot", "gradual")
+SCOPES = ("layer", "global")
+
+
+class MemberL1Unstructured(prune.BasePruningMethod):
+    """L1 magnitude pruning of a stacked ensemble weight (M, out, in), agent by agent:
+    each slice ``weight[i]`` loses exactly round(amount * out * in) connections."""
+
+    PRUNING_TYPE = "unstructured"
+
+    def __init__(self, amount: float) -> None:
+        if not 0.0 <= amount <= 1.0:
+            raise ValueError(f"pruning amount {amount!r} must lie in [0, 1]")
+        self.amount = amount
+
+    def compute_mask(self, t: torch.Tensor, default_mask: torch.Tensor) -> torch.Tensor:
+        mask = default_mask.clone()
+        members = t.shape[0]
+        magnitudes = t.detach().abs().reshape(members, -1)
+        count = round(self.amount * magnitudes.shape[1])
+        if count > 0:
+            smallest = torch.topk(magnitudes, count, dim=1, largest=False).indices
+            mask.view(members, -1).scatter_(1, smallest, 0.0)
+        return mask
+
+    @classmethod
+    def apply(cls, module: torch.nn.Module, name: str, amount: float) -> MemberL1Unstructured:  # type: ignore[override]
+        return super().apply(module, name, amount=amount)
+
+
+def gradual_schedule(final_sparsity: float, steps: int) -> list[float]:
+    """Cubic schedule of Zhu & Gupta (2017) from 0 to ``final_sparsity`` in ``steps`` steps."""
+    if not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps = {steps!r} must be an integer >= 1")
+    return [final_sparsity * (1.0 - (1.0 - k / steps) ** 3) for k in range(1, steps + 1)]
+
+
+def make_permanent(actor: Actor) -> None:
+    """``prune.remove`` on every pruned layer: weight = weight_orig * mask, hooks removed."""
+    for layer in actor.layers():
+        if prune.is_pruned(layer):
+            prune.remove(layer, "weight")
+
+
+def prune_actor(actor: Actor, sparsity: float, scope: str) -> None:
+    """Apply L1 magnitude masks to the actor's weights (see module docstring)."""
+    if not 0.0 <= sparsity < 1.0:
+        raise ValueError(f"sparsity = {sparsity!r} must lie in [0, 1)")
+    if scope not in SCOPES:
+        raise ValueError(f"scope = {scope!r}; expected one of {list(SCOPES)}")
+    make_permanent(actor)
+    if scope == "layer":
+        for layer in actor.layers():
+            MemberL1Unstructured.apply(layer, "weight", amount=sparsity)
+    else:
+        layers = [(layer, "weight") for layer in actor.layers()]
+        total = sum(layer.weight.numel() for layer in actor.layers())
+        prune.global_unstructured(
+            layers, pruning_method=prune.L1Unstructured, amount=round(sparsity * total)
+        )
+
+
+def mirror_masks(target: Actor, source: Actor) -> None:
+    """Give ``target`` the masks of ``source`` and copy its (masked) weights and biases."""
+    make_permanent(target)
+    with torch.no_grad():
+        for target_layer, layer in zip(target.layers(), source.layers(), strict=True):
+            target_layer.weight.copy_(layer.weight)
+            target_layer.bias.copy_(layer.bias)
+            if prune.is_pruned(layer):
+                prune.custom_from_mask(target_layer, "weight", mask=layer.weight_mask.clone())
+
+
+def prune_learner(learner: MADDPG, sparsity: float, scope: str) -> None:
+    """Prune the actors, mirror the masks onto the target actors, fresh optimisers."""
+    prune_actor(learner.actor, sparsity, scope)
+    mirror_masks(learner.actor_target, learner.actor)
+    learner.reset_optimizers()
+
+
+def sparsity_report(actor: Actor, per_channel: bool = False) -> dict[str, Any]:
+    """Measured sparsity, nonzeros and storage of one UAV's actor (the mean over UAVs for
+    nonzeros and bytes), plus per-layer sparsity over all UAVs."""
+    weights = [layer.weight.detach().cpu().numpy() for layer in actor.layers()]
+    total = sum(w.size for w in weights)
+    zeros = sum(int(np.count_nonzero(w == 0.0)) for w in weights)
+    members = actor.n_agents
+    per_uav = [[w[i] for w in weights] for i in range(members)]
+    mean = lambda fmt: float(np.mean([network_bytes(ws, fmt, per_channel) for ws in per_uav]))  # noqa: E731
+    return {
+        "sparsity": zeros / total,
+        "weights_per_uav": total // members,
+        "nonzeros_per_uav": (total - zeros) / members,
+        "bytes_float32_dense": mean("float32"),
+        "bytes_int8_dense": mean("int8"),
+        "bytes_int8_csr": mean("csr"),
+        "layer_sparsity": [float(np.mean(w == 0.0)) for w in weights],
+    }
+
+
+@dataclass(frozen=True)
+class PruneArgs:
+    """Arguments of ``maup-mj prune``."""
+
+    checkpoint: str = ""
+    """checkpoint to prune (written by maup-mj train; needs its critics to fine-tune)"""
+    out: str = "runs/pruned"
+    """output: a checkpoint file (.pt) for one sparsity, or a folder for --sweep"""
+    sparsity: float = 0.8
+    """target fraction of zero connections of the actors, in [0, 1)"""
+    schedule: str = "oneshot"
+    """'oneshot' (prune once, fine-tune) or 'gradual' (cubic schedule, Zhu & Gupta 2017)"""
+    steps: int = 5
+    """pruning steps of the gradual schedule"""
+    scope: str = "layer"
+    """'layer' (each layer of each UAV to the target sparsity) or 'global' (one threshold)"""
+    finetune_episodes: int = 0
+    """fine-tuning episodes in total (split evenly over the gradual steps); 0: none"""
+    finetune_noise: float = 0.05
+    """std of the exploration noise while fine-tuning"""
+    backend: str | None = None
+    """backend for fine-tuning and evaluation (None: the checkpoint's)"""
+    worlds: int | None = None
+    """parallel worlds while fine-tuning (None: 16 kinematic, 8 mujoco)"""
+    sweep: str | None = None
+    """comma-separated sparsities, e.g. 0,0.5,0.8,0.9,0.95: prune to each, write sweep.csv/png"""
+    eval_episodes: int = 16
+    """episodes of the deterministic evaluation of each pruned policy"""
+    per_channel: bool = False
+    """report int8 storage with per-output-channel scales (default: per tensor)"""
+    seed: int = 1
+    """seed of fine-tuning and of the evaluation start positions"""
+    progress: bool = False
+    """show progress bars"""
+
+    def __post_init__(self) -> None:
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"schedule = {self.schedule!r}; expected one of {list(SCHEDULES)}")
+        if self.scope not in SCOPES:
+            raise ValueError(f"scope = {self.scope!r}; expected one of {list(SCOPES)}")
+        if not 0.0 <= self.sparsity < 1.0:
+            raise ValueError(f"sparsity = {self.sparsity!r} must lie in [0, 1)")
+        if self.finetune_episodes < 0 or self.steps < 1 or self.eval_episodes < 1:
+            raise ValueError("finetune_episodes must be >= 0, steps and eval_episodes >= 1")
+
+    def sweep_values(self) -> list[float]:
+        """The sparsities of ``--sweep``, validated."""
+        if not self.sweep:
+            return []
+        try:
+            values = [float(text) for text in self.sweep.split(",") if text.strip()]
+        except ValueError:
+            raise ValueError(
+                f"--sweep {self.sweep!r} must be comma-separated numbers in [0, 1)"
+            ) from None
+        for value in values:
+            if not 0.0 <= value < 1.0:
+                raise ValueError(f"--sweep value {value!r} must lie in [0, 1)")
+        return values
+
+
+def _restore_learner(checkpoint: dict[str, Any], backend: str) -> tuple[MADDPG, Any, Any]:
+    """Learner (networks from the checkpoint, fresh optimisers), its config and env args."""
+    from maup_mj.train.trainer import Args, make_learner
+
+    stored = dict(checkpoint.get("args") or {})
+    stored.update(backend=backend, resume=False, init_from=None)
+    known = set(Args.__dataclass_fields__)
+    args = Args(**{k: v for k, v in stored.items() if k in known})
+    learner = make_learner(
+        replace(args, hidden=checkpoint["hidden"], critic_hidden=checkpoint.get("critic_hidden")),
+        checkpoint["n_uavs"],
+        checkpoint["obs_dim"],
+        checkpoint["state_dim"],
+        checkpoint["action_dim"],
+    )
+    if checkpoint.get("learner") is not None:
+        learner.load_state_dict(checkpoint["learner"], optimizers=False)
+    else:
+        learner.actor.load_state_dict(checkpoint["actor"])
+        learner.sync_targets()
+    learner.reset_optimizers()
+    return learner, checkpoint_config(checkpoint), args
+
+
+def prune_checkpoint(
+    checkpoint: dict[str, Any], sparsity: float, pargs: PruneArgs
+) -> dict[str, Any]:
+    """Prune (and fine-tune) a checkpoint to ``sparsity``; return the new checkpoint dict.
+
+    Raises:
+        ValueError: fine-tuning requested but the checkpoint holds no critics.
+    """
+    from maup_mj.train.trainer import (
+        DEFAULT_WORLDS,
+        eval_seed,
+        evaluate_actor,
+        make_checkpoint,
+        round_seed,
+        run_round,
+    )
+
+    from maup_mj.task import BatchedMAUPEnv
+
+    backend = pargs.backend or checkpoint.get("backend", "kinematic")
+    if pargs.finetune_episodes > 0 and checkpoint.get("learner") is None:
+        raise ValueError(
+            "fine-tuning needs the critics: prune a checkpoint with a 'learner' entry (last.pt/best.pt)"
+        )
+    learner, config, args = _restore_learner(checkpoint, backend)
+    torch.manual_seed(pargs.seed)
+    rng = np.random.default_rng(pargs.seed)
+    env = BatchedMAUPEnv(config, n_worlds=pargs.worlds or DEFAULT_WORLDS[backend], backend=backend)
+    buffer = ReplayBuffer(
+        args.buffer_size, env.n_uavs, env.obs_dim, env.state_dim, env.action_dim, rng
+    )
+    targets = gradual_schedule(sparsity, pargs.steps) if pargs.schedule == "gradual" else [sparsity]
+    rounds_per_step = (
+        math.ceil(pargs.finetune_episodes / (len(targets) * env.n_worlds))
+        if pargs.finetune_episodes
+        else 0
+    )
+    round_index = 0
+    for target in targets:
+        prune_learner(learner, target, pargs.scope)
+        for _ in range(rounds_per_step):
+            run_round(
+                env,
+                learner,
+                buffer,
+                rng,
+                seed=round_seed(pargs.seed + 7919, round_index),
+                noise_std=pargs.finetune_noise,
+                random_actions=False,
+                learn=True,
+                batch_size=args.batch_size,
+                updates_per_step=args.updates_per_step,
+                reward_offset=args.reward_offset,
+                reward_scale=args.reward_scale,
+            )
+            round_index += 1
+    make_permanent(learner.actor)
+    make_permanent(learner.actor_target)
+    report = sparsity_report(learner.actor, pargs.per_channel)
+    evaluation = evaluate_actor(
+        learner, config, backend, pargs.eval_episodes, eval_seed(pargs.seed), "pruned"
+    )
+    env_args = replace(args, backend=backend)
+    pruning = {
+        "sparsity": sparsity,
+        "measured_sparsity": report["sparsity"],
+        "schedule": pargs.schedule,
+        "steps": len(targets),
+        "scope": pargs.scope,
+        "finetune_episodes": rounds_per_step * len(targets) * env.n_worlds,
+        "source_checkpoint": pargs.checkpoint,
+        **{k: v for k, v in report.items() if k != "sparsity"},
+    }
+    keys = (
+        "energy_j",
+        "bound_j",
+        "ratio",
+        "ratio_per_slot",
+        "out_of_area",
+        "slots_flown",
+        "episodes",
+    )
+    evaluation_summary = {k: evaluation[k] for k in keys if k in evaluation}
+    result = make_checkpoint(
+        learner,
+        config,
+        env,
+        env_args,
+        extra={"pruning": pruning, "evaluation": evaluation_summary},
+    )
+    env.close()
+    return result
+
+
+def run_sweep(pargs: PruneArgs) -> list[dict[str, Any]]:
+    """Prune the checkpoint to every sparsity of ``--sweep``; write CSV, PNG, checkpoints."""
+    source = load_checkpoint(pargs.checkpoint)
+    out = Path(pargs.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for sparsity in pargs.sweep_values():
+        pruned = prune_checkpoint(source, sparsity, pargs)
+        save_checkpoint(out / f"sparsity_{sparsity:.2f}.pt", pruned)
+        p, e = pruned["pruning"], pruned["evaluation"]
+        rows.append(
+            {
+                "target_sparsity": sparsity,
+                "sparsity": p["measured_sparsity"],
+                "ratio": e["ratio"],
+                "ratio_per_slot": e.get("ratio_per_slot", float("nan")),
+                "energy_j": e["energy_j"],
+                "out_of_area": e["out_of_area"],
+                "slots_flown": e.get("slots_flown", float("nan")),
+                "weights_per_uav": p["weights_per_uav"],
+                "nonzeros_per_uav": p["nonzeros_per_uav"],
+                "bytes_float32_dense": p["bytes_float32_dense"],
+                "bytes_int8_dense": p["bytes_int8_dense"],
+                "bytes_int8_csr": p["bytes_int8_csr"],
+            }
+        )
+    with (out / "sweep.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    plot_sweep(
+        rows,
+        out / "sweep.png",
+        title=f"{source['algo']} h{source['hidden']}, {pargs.schedule}, {pargs.scope}",
+    )
+    return rows
+
+
+def plot_sweep(rows: list[dict[str, Any]], path: Path, title: str = "") -> None:
+    """Energy ratio and storage bytes against sparsity (two panels)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sparsity = [r["sparsity"] for r in rows]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    # A UAV that leaves the area stops spending energy, so its ratio means nothing: such
+    # policies are marked as failures instead of being drawn as (spuriously) low ratios.
+    kept = [r for r in rows if r["out_of_area"] == 0]
+    failed = [r for r in rows if r["out_of_area"] > 0]
+    left.plot(
+        [r["sparsity"] for r in kept],
+        [r["ratio"] for r in kept],
+        "o-",
+        label="all UAVs stay inside",
+    )
+    left.axhline(1.0, color="grey", linestyle=":", label="lower bound")
+    top = max([r["ratio"] for r in kept], default=1.0)
+    if failed:
+        left.plot(
+            [r["sparsity"] for r in failed],
+            [top] * len(failed),
+            "rx",
+            markersize=10,
+            label="UAVs left the area (count)",
+        )
+    for r in failed:
+        left.annotate(
+            str(r["out_of_area"]),
+            (r["sparsity"], top),
+            textcoords="offset points",
+            xytext=(0, -16),
+            ha="center",
+            color="red",
+        )
+    left.set_xlabel("sparsity of the actors")
+    left.set_ylabel("energy / lower bound")
+    left.legend(loc="best")
+    for key, label in (
+        ("bytes_float32_dense", "float32 dense"),
+        ("bytes_int8_dense", "int8 dense"),
+        ("bytes_int8_csr", "int8 CSR"),
+    ):
+        right.plot(sparsity, [r[key] for r in rows], "o-", label=label)
+    right.set_xlabel("sparsity of the actors")
+    right.set_ylabel("bytes per UAV actor")
+    right.set_yscale("log")
+    right.legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------- command line
+def add_prune_command(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``maup-mj prune``."""
+    parser = subparsers.add_parser(
+        "prune",
+        help="L1 magnitude pruning of a trained policy (Tiny MAUP), one sparsity or a sweep",
+        description=(__doc__ or "").split("\n\n")[0],
+    )
+    add_dataclass_arguments(
+        parser,
+        PruneArgs,
+        choices={"schedule": SCHEDULES, "scope": SCOPES, "backend": ("kinematic", "mujoco")},
+    )
+    parser.set_defaults(func=_run_prune)
+
+
+def _run_prune(namespace: argparse.Namespace) -> int:
+    pargs = dataclass_from_namespace(PruneArgs, namespace)
+    if not pargs.checkpoint:
+        raise ValueError("--checkpoint is required")
+    if pargs.sweep:
+        rows = run_sweep(pargs)
+        print(json.dumps(rows, indent=2))
+        return 0
+    pruned = prune_checkpoint(load_checkpoint(pargs.checkpoint), pargs.sparsity, pargs)
+    out = Path(pargs.out)
+    if out.suffix != ".pt":
+        out = out / f"sparsity_{pargs.sparsity:.2f}.pt"
+    save_checkpoint(out, pruned)
+    print(
+        json.dumps(
+            {
+                "checkpoint": str(out),
+                "pruning": pruned["pruning"],
+                "evaluation": pruned["evaluation"],
+            },
+            indent=2,
+        )
+    )
+    return 0
