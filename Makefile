@@ -24,7 +24,7 @@ endif
 
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test lint format bench clean venv venv-dev
+.PHONY: demo test lint format bench clean venv venv-dev policy
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -66,3 +66,24 @@ bench: $(VENV)/.installed
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
+
+# The shipped Tiny MAUP policy (maup_mj/checkpoints/), default scenario (M = 2, V = 20 m/s,
+# paper power set): kinematic pretraining, fine-tuning on the MuJoCo stack, gradual L1
+# pruning to 80 % with MuJoCo fine-tuning, then a seeded MuJoCo evaluation.
+SHIP := runs/ship
+policy: $(VENV)/.installed
+	$(BIN)/maup-mj train --algo maup --hidden 16 --speed 20 --episodes 480 --seed 1 \
+		--eval-every 160 --out $(SHIP)/pretrain --no-progress --no-tensorboard
+	$(BIN)/maup-mj train --algo maup --hidden 16 --speed 20 --backend mujoco --worlds 8 \
+		--episodes 32 --warmup-episodes 0 --noise-start 0.1 --eval-every 16 --eval-episodes 8 \
+		--seed 2 --init-from $(SHIP)/pretrain/checkpoints/best.pt --out $(SHIP)/finetune \
+		--no-progress --no-tensorboard
+	$(BIN)/maup-mj prune --checkpoint $(SHIP)/finetune/checkpoints/best.pt --sparsity 0.8 \
+		--schedule gradual --steps 4 --finetune-episodes 32 --backend mujoco --eval-episodes 8 \
+		--seed 3 --out $(SHIP)/tiny_maup.pt
+	mkdir -p maup_mj/checkpoints
+	cp $(SHIP)/tiny_maup.pt maup_mj/checkpoints/tiny_maup.pt
+	$(BIN)/maup-mj eval --policy tiny-maup --backend mujoco --episodes 4 --seed 0 --json \
+		> maup_mj/checkpoints/tiny_maup_eval_mujoco.json
+	$(BIN)/maup-mj eval --policy tiny-maup --backend kinematic --episodes 16 --seed 0 --json \
+		> maup_mj/checkpoints/tiny_maup_eval_kinematic.json

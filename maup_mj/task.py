@@ -49,6 +49,26 @@ POSITION_OBS_LIMIT = 3.0
 VELOCITY_OBS_LIMIT = 3.0
 
 
+Layout = list[tuple[str, int]]
+"""Named fields of a flat vector, in order: [(name, size), ...]."""
+
+
+def observation_layout(n_uavs: int, observes_velocity: bool) -> Layout:
+    """Fields of one UAV's observation, in order (the table of the module docstring)."""
+    layout = [("own_position", 2), ("other_positions", 2 * (n_uavs - 1)), ("time_fraction", 1)]
+    if observes_velocity:
+        layout.append(("own_velocity", 3))
+    return layout
+
+
+def state_layout(n_uavs: int, observes_velocity: bool) -> Layout:
+    """Fields of the global state, in order (see the module docstring)."""
+    layout = [("positions", 2 * n_uavs), ("active", n_uavs), ("time_fraction", 1)]
+    if observes_velocity:
+        layout.append(("velocities", 3 * n_uavs))
+    return layout
+
+
 class Monitor(Protocol):
     """Per-slot monitoring metrics (e.g. vehicles in each camera footprint)."""
 
@@ -109,8 +129,10 @@ class BatchedMAUPEnv:
         self.action_dim = ACTION_DIM
         self.observes_velocity = bool(self.backend.observes_velocity)
         m = self.n_uavs
-        self.obs_dim = 2 * m + 1 + (3 if self.observes_velocity else 0)
-        self.state_dim = 3 * m + 1 + (3 * m if self.observes_velocity else 0)
+        self.obs_layout = observation_layout(m, self.observes_velocity)
+        self.state_layout = state_layout(m, self.observes_velocity)
+        self.obs_dim = sum(size for _, size in self.obs_layout)
+        self.state_dim = sum(size for _, size in self.state_layout)
         self.reference_energy_j = (
             self.config.reward.reference_energy_j
             if self.config.reward.reference_energy_j is not None

@@ -355,9 +355,10 @@ def test_init_from_adds_zero_weights_for_new_observation_fields() -> None:
         initialise_from(MADDPG(2, 8, 13, 3, hidden=16, critic_hidden=16), checkpoint, VelocityEnv())
 
 
-def test_checkpoint_policy_drops_or_demands_observation_fields() -> None:
+def test_checkpoint_policy_drops_or_zero_fills_observation_fields() -> None:
     """A kinematic policy acts on the MuJoCo observation (velocity appended) by ignoring the
-    extra field; a policy that needs velocity refuses the kinematic observation."""
+    extra field; a policy that observes velocity sees 0 on the kinematic backend, where
+    every slot ends at rest."""
 
     class VelocityEnv:
         n_uavs, observes_velocity, obs_dim, state_dim, n_worlds = 2, True, 8, 13, 3
@@ -376,8 +377,10 @@ def test_checkpoint_policy_drops_or_demands_observation_fields() -> None:
     )
     env = BatchedMAUPEnv(MAUPConfig(), n_worlds=1)
     kinematic_obs, _ = env.reset(seed=0)
-    with pytest.raises(ValueError, match="own_velocity"):
-        velocity_policy(kinematic_obs, env)
+    at_rest = np.concatenate([kinematic_obs, np.zeros((1, 2, 3), np.float32)], axis=-1)
+    np.testing.assert_allclose(
+        velocity_policy(kinematic_obs, env), velocity_policy(at_rest, VelocityEnv()), atol=1e-7
+    )
 
 
 # --------------------------------------------------------------------- checkpoints

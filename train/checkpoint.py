@@ -50,6 +50,7 @@ from maup_mj.params import (
     RewardParams,
     ScenarioParams,
 )
+from maup_mj.task import Layout, observation_layout, state_layout
 
 if TYPE_CHECKING:
     from maup_mj.task import BatchedMAUPEnv
@@ -68,26 +69,8 @@ REQUIRED_KEYS = {
     "actor": dict,
 }
 
-Layout = list[tuple[str, int]]
-
 
 # --------------------------------------------------------------------- layouts and config
-def observation_layout(n_uavs: int, observes_velocity: bool) -> Layout:
-    """Fields of one UAV's observation, in order (the table of :mod:`maup_mj.task`)."""
-    layout = [("own_position", 2), ("other_positions", 2 * (n_uavs - 1)), ("time_fraction", 1)]
-    if observes_velocity:
-        layout.append(("own_velocity", 3))
-    return layout
-
-
-def state_layout(n_uavs: int, observes_velocity: bool) -> Layout:
-    """Fields of the global state, in order (see :mod:`maup_mj.task`)."""
-    layout = [("positions", 2 * n_uavs), ("active", n_uavs), ("time_fraction", 1)]
-    if observes_velocity:
-        layout.append(("velocities", 3 * n_uavs))
-    return layout
-
-
 def env_layouts(env: BatchedMAUPEnv) -> tuple[Layout, Layout]:
     """(observation layout, state layout) of ``env``, checked against its dimensions.
 
@@ -277,11 +260,21 @@ def check_compatible(
         )
 
 
+ZERO_COLUMN = -1
+"""Marker in :func:`observation_columns` for a column that is filled with zeros."""
+
+AT_REST_FIELDS = ("own_velocity",)
+"""Observation fields that are exactly zero where an environment does not provide them: the
+kinematic model ends every slot at rest, so a physics-trained policy sees velocity 0 there."""
+
+
 def observation_columns(trained: Layout, available: Layout) -> np.ndarray:
     """Indices into an observation laid out as ``available`` that rebuild ``trained``.
 
     Lets a policy act on an observation with extra fields, e.g. a kinematic-trained policy
-    (no velocity) flying on the MuJoCo backend (which appends the UAV's velocity).
+    (no velocity) flying on the MuJoCo backend (which appends the UAV's velocity), and a
+    MuJoCo-trained policy on the kinematic backend, where the missing velocity is 0
+    (:data:`ZERO_COLUMN` entries, see :data:`AT_REST_FIELDS`).
 
     Raises:
         ValueError: a field the policy needs is missing or has another size.
@@ -293,6 +286,9 @@ def observation_columns(trained: Layout, available: Layout) -> np.ndarray:
         start += size
     columns: list[int] = []
     for name, size in trained:
+        if name in AT_REST_FIELDS and name not in offsets:
+            columns.extend([ZERO_COLUMN] * size)
+            continue
         if name not in offsets:
             raise ValueError(
                 f"the policy observes {name!r}, which this environment does not provide "
@@ -380,7 +376,8 @@ class CheckpointPolicy(ActorPolicy):
         check_compatible(self.checkpoint, env.config)
         columns = self._columns(env)
         if columns is not None:
-            observations = observations[..., columns]
+            padded = np.concatenate([observations, np.zeros_like(observations[..., :1])], axis=-1)
+            observations = padded[..., columns]  # ZERO_COLUMN = -1 picks the zero column
         return super().__call__(observations, env)
 
     def _columns(self, env: BatchedMAUPEnv) -> np.ndarray | None:
