@@ -81,8 +81,9 @@ policy: $(VENV)/.installed
 	$(BIN)/maup-mj prune --checkpoint $(SHIP)/finetune/checkpoints/best.pt --sparsity 0.8 \
 		--schedule gradual --steps 4 --finetune-episodes 32 --backend mujoco --eval-episodes 8 \
 		--seed 3 --out $(SHIP)/tiny_maup.pt
+	$(BIN)/maup-mj export --checkpoint $(SHIP)/tiny_maup.pt --format policy --out $(SHIP)/deploy
 	mkdir -p maup_mj/checkpoints
-	cp $(SHIP)/tiny_maup.pt maup_mj/checkpoints/tiny_maup.pt
+	cp $(SHIP)/deploy/policy.pt maup_mj/checkpoints/tiny_maup.pt
 	$(BIN)/maup-mj eval --policy tiny-maup --backend mujoco --episodes 4 --seed 0 --json \
 		> maup_mj/checkpoints/tiny_maup_eval_mujoco.json
 	$(BIN)/maup-mj eval --policy tiny-maup --backend kinematic --episodes 16 --seed 0 --json \

@@ -223,3 +223,20 @@ def test_size_table_counts_and_paper_ratio_fit() -> None:
     for width in (128, 64, 32):
         assert fit[f"ratio_{width}"] == pytest.approx(PAPER_SIZE_RATIOS[width], rel=0.02)
     assert fit["overhead_c_parameters"] > 0.0
+
+
+def test_policy_export_drops_learner_state_and_acts_identically(
+    checkpoint: dict, tmp_path: Path
+) -> None:
+    from maup_mj.train.checkpoint import CheckpointPolicy
+
+    source = save_checkpoint(tmp_path / "full.pt", checkpoint)
+    (record,) = export_checkpoint(str(source), "policy", str(tmp_path / "deploy"))
+    deployed = torch.load(record["policy"], weights_only=False)
+    assert "learner" not in deployed
+    assert record["bytes"] < source.stat().st_size
+    env = BatchedMAUPEnv(checkpoint_config(checkpoint), n_worlds=2)
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(
+        CheckpointPolicy(record["policy"])(obs, env), CheckpointPolicy(checkpoint)(obs, env)
+    )

@@ -36,11 +36,19 @@ from typing import Any
 
 import numpy as np
 import torch
-from maup_mj.train.checkpoint import build_actor, checkpoint_config, load_checkpoint
+from maup_mj.train.checkpoint import (
+    build_actor,
+    checkpoint_config,
+    load_checkpoint,
+    save_checkpoint,
+)
 from maup_mj.train.size import index_bytes
 from torch import nn
 
-FORMATS = ("onnx", "c")
+FORMATS = ("onnx", "c", "policy")
+"""'onnx' and 'c' export actors per UAV; 'policy' writes one deployable checkpoint (actors
+and metadata, no critics, target networks or optimiser state: a few KB instead of ~650 KB),
+which every ``--policy`` option accepts."""
 QUANT_MODES = ("per-tensor", "per-channel")
 LAYOUTS = ("dense", "csr")
 _C_INT_TYPES = {1: "uint8_t", 2: "uint16_t", 4: "uint32_t"}
@@ -503,6 +511,11 @@ def export_checkpoint(
         )
     uavs = [uav] if uav is not None else list(range(n_uavs))
     out = Path(out_dir)
+    if fmt == "policy":
+        deployable = {key: value for key, value in checkpoint.items() if key != "learner"}
+        deployable["exported_from"] = Path(checkpoint_path).name
+        path = save_checkpoint(out / "policy.pt", deployable)
+        return [{"uavs": uavs, "policy": str(path), "bytes": path.stat().st_size}]
     records = []
     for index in uavs:
         if fmt == "onnx":
