@@ -68,18 +68,18 @@ clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
 
 # The shipped Tiny MAUP policy (maup_mj/checkpoints/), default scenario (M = 2, V = 20 m/s,
-# paper power set): kinematic pretraining, fine-tuning on the MuJoCo stack, gradual L1
-# pruning to 80 % with MuJoCo fine-tuning, then a seeded MuJoCo evaluation.
+# paper power set): kinematic pretraining; gradual L1 pruning to 80 % with kinematic
+# fine-tuning; final fine-tuning on the MuJoCo stack at the same sparsity (the magnitude
+# masks are kept); a deployable copy without critics; seeded evaluations on both backends.
 SHIP := runs/ship
 policy: $(VENV)/.installed
 	$(BIN)/maup-mj train --algo maup --hidden 16 --speed 20 --episodes 480 --seed 1 \
 		--eval-every 160 --out $(SHIP)/pretrain --no-progress --no-tensorboard
-	$(BIN)/maup-mj train --algo maup --hidden 16 --speed 20 --backend mujoco --worlds 8 \
-		--episodes 32 --warmup-episodes 0 --noise-start 0.1 --eval-every 16 --eval-episodes 8 \
-		--seed 2 --init-from $(SHIP)/pretrain/checkpoints/best.pt --out $(SHIP)/finetune \
-		--no-progress --no-tensorboard
-	$(BIN)/maup-mj prune --checkpoint $(SHIP)/finetune/checkpoints/best.pt --sparsity 0.8 \
-		--schedule gradual --steps 4 --finetune-episodes 32 --backend mujoco --eval-episodes 8 \
+	$(BIN)/maup-mj prune --checkpoint $(SHIP)/pretrain/checkpoints/best.pt --sparsity 0.8 \
+		--schedule gradual --steps 4 --finetune-episodes 320 --backend kinematic \
+		--seed 2 --out $(SHIP)/pruned_kinematic.pt
+	$(BIN)/maup-mj prune --checkpoint $(SHIP)/pruned_kinematic.pt --sparsity 0.8 \
+		--schedule oneshot --finetune-episodes 32 --backend mujoco --eval-episodes 8 \
 		--seed 3 --out $(SHIP)/tiny_maup.pt
 	$(BIN)/maup-mj export --checkpoint $(SHIP)/tiny_maup.pt --format policy --out $(SHIP)/deploy
 	mkdir -p maup_mj/checkpoints

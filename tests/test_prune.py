@@ -224,3 +224,22 @@ def test_prune_command_and_argument_errors(tmp_path: Path) -> None:
     )
     assert ns.func(ns) == 0
     assert load_checkpoint(tmp_path / "p.pt")["pruning"]["sparsity"] == 0.5
+
+
+def test_kinematic_checkpoint_pruned_with_mujoco_finetuning(checkpoint_path: Path) -> None:
+    """The shipped-policy recipe: a kinematic checkpoint (no velocity input) is fine-tuned
+    on the MuJoCo stack while pruned; the velocity columns start at zero and are pruned."""
+    source = load_checkpoint(checkpoint_path)
+    pargs = PruneArgs(
+        checkpoint=str(checkpoint_path),
+        sparsity=0.8,
+        finetune_episodes=2,
+        worlds=2,
+        eval_episodes=1,
+        backend="mujoco",
+    )
+    pruned = prune_checkpoint(source, 0.8, pargs)
+    assert pruned["backend"] == "mujoco"
+    assert pruned["obs_dim"] == source["obs_dim"] + 3
+    assert pruned["pruning"]["measured_sparsity"] == pytest.approx(0.8, abs=0.005)
+    assert np.isfinite(pruned["evaluation"]["energy_j"])

@@ -204,9 +204,13 @@ class PruneArgs:
         return values
 
 
-def _restore_learner(checkpoint: dict[str, Any], backend: str) -> tuple[MADDPG, Any, Any]:
-    """Learner (networks from the checkpoint, fresh optimisers), its config and env args."""
-    from maup_mj.train.trainer import Args, make_learner
+def _restore_learner(checkpoint: dict[str, Any], backend: str, env: Any) -> tuple[MADDPG, Any, Any]:
+    """Learner for ``env`` (networks from the checkpoint, fresh optimisers), its config and
+    env args. A checkpoint from another backend (e.g. kinematic, no velocity input) is
+    adapted to ``env``'s observation the way ``train --init-from`` does it: the new input
+    columns start with zero weights, which magnitude pruning removes first."""
+    from maup_mj.train.checkpoint import env_layouts
+    from maup_mj.train.trainer import Args, initialise_from, make_learner
 
     stored = dict(checkpoint.get("args") or {})
     stored.update(backend=backend, resume=False, init_from=None)
@@ -215,11 +219,17 @@ def _restore_learner(checkpoint: dict[str, Any], backend: str) -> tuple[MADDPG, 
     learner = make_learner(
         replace(args, hidden=checkpoint["hidden"], critic_hidden=checkpoint.get("critic_hidden")),
         checkpoint["n_uavs"],
-        checkpoint["obs_dim"],
-        checkpoint["state_dim"],
+        env.obs_dim,
+        env.state_dim,
         checkpoint["action_dim"],
     )
-    if checkpoint.get("learner") is not None:
+    obs_layout, state_layout = env_layouts(env)
+    same_layout = [list(x) for x in checkpoint.get("obs_layout") or []] == [
+        list(x) for x in obs_layout
+    ] and [list(x) for x in checkpoint.get("state_layout") or []] == [list(x) for x in state_layout]
+    if not same_layout:
+        initialise_from(learner, checkpoint, env)
+    elif checkpoint.get("learner") is not None:
         learner.load_state_dict(checkpoint["learner"], optimizers=False)
     else:
         learner.actor.load_state_dict(checkpoint["actor"])
@@ -252,10 +262,11 @@ def prune_checkpoint(
         raise ValueError(
             "fine-tuning needs the critics: prune a checkpoint with a 'learner' entry (last.pt/best.pt)"
         )
-    learner, config, args = _restore_learner(checkpoint, backend)
+    config = checkpoint_config(checkpoint)
+    env = BatchedMAUPEnv(config, n_worlds=pargs.worlds or DEFAULT_WORLDS[backend], backend=backend)
+    learner, config, args = _restore_learner(checkpoint, backend, env)
     torch.manual_seed(pargs.seed)
     rng = np.random.default_rng(pargs.seed)
-    env = BatchedMAUPEnv(config, n_worlds=pargs.worlds or DEFAULT_WORLDS[backend], backend=backend)
     buffer = ReplayBuffer(
         args.buffer_size, env.n_uavs, env.obs_dim, env.state_dim, env.action_dim, rng
     )
