@@ -79,7 +79,7 @@ policy: $(VENV)/.installed
 		--schedule gradual --steps 4 --finetune-episodes 320 --backend kinematic \
 		--seed 2 --out $(SHIP)/pruned_kinematic.pt
 	$(BIN)/maup-mj prune --checkpoint $(SHIP)/pruned_kinematic.pt --sparsity 0.8 \
-		--schedule oneshot --finetune-episodes 32 --backend mujoco --eval-episodes 8 \
+		--schedule oneshot --finetune-episodes 96 --backend mujoco --eval-episodes 8 \
 		--seed 3 --out $(SHIP)/tiny_maup.pt
 	$(BIN)/maup-mj export --checkpoint $(SHIP)/tiny_maup.pt --format policy --out $(SHIP)/deploy
 	mkdir -p maup_mj/checkpoints
