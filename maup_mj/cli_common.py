@@ -5,11 +5,43 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass, fields
 from typing import Any
 
 from maup_mj.params import MAUPConfig, ScenarioParams, power_params
 
 _DEFAULTS = ScenarioParams()
+
+
+@dataclass(frozen=True)
+class ScenarioOptions:
+    """The scenario options of every command (``--uavs``, ``--speed``, ...), as dataclass
+    fields: the base of ``maup-mj train``'s arguments and of the sweep trials' options.
+    Defaults come from :class:`maup_mj.params.ScenarioParams`."""
+
+    uavs: int = _DEFAULTS.n_uavs
+    """number of UAVs M"""
+    speed: float = _DEFAULTS.speed_mps
+    """flight speed V [m/s]"""
+    slots: int = _DEFAULTS.n_slots
+    """slots per episode T"""
+    slot_seconds: float = _DEFAULTS.slot_s
+    """slot duration tau [s]"""
+    area: float = _DEFAULTS.area_side_m
+    """side S of the square area [m]"""
+    max_distance: float = _DEFAULTS.max_distance_m
+    """maximum distance per slot d_max [m]"""
+    altitude: float = _DEFAULTS.altitude_m
+    """flight altitude H [m]"""
+    boundary: str | None = None
+    """leaving the area: 'terminate' (penalty, that UAV's episode ends; the paper's training
+    rule) or 'hover' (the move is cancelled); None: hover for the random policy, else terminate"""
+    params: str = "paper"
+    """power parameter set 'paper' (Table I) or 'zeng'"""
+
+
+SCENARIO_OPTIONS: tuple[str, ...] = tuple(item.name for item in fields(ScenarioOptions))
+"""Names of the scenario options, as :func:`add_scenario_arguments` adds them."""
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, slots: int | None = None) -> None:

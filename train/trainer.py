@@ -63,22 +63,12 @@ from maup_mj.train.checkpoint import (
 from maup_mj.train.ddpg import LEARNERS
 from maup_mj.train.maddpg import MADDPG, LearnerParams
 
-from maup_mj.params import MAUPConfig, ScenarioParams
+from maup_mj.cli_common import SCENARIO_OPTIONS, ScenarioOptions
+from maup_mj.params import MAUPConfig
 
-_SCENARIO = ScenarioParams()
 DEFAULT_WORLDS = {"kinematic": 16, "mujoco": 8}
 """Parallel worlds per environment step when ``--worlds`` is not given."""
-SCENARIO_FIELDS = (
-    "uavs",
-    "speed",
-    "slots",
-    "slot_seconds",
-    "area",
-    "max_distance",
-    "altitude",
-    "boundary",
-    "params",
-)
+SCENARIO_FIELDS = SCENARIO_OPTIONS
 """Args fields whose command-line options come from :mod:`maup_mj.cli_common`."""
 TRAIN_SCALARS = (
     "energy_j",
@@ -98,8 +88,9 @@ RESUME_OVERRIDES = ("episodes", "resume", "progress", "tensorboard")
 
 
 @dataclass(frozen=True)
-class Args:
-    """Arguments of ``maup-mj train`` (each field is a ``--flag``; see docstrings)."""
+class Args(ScenarioOptions):
+    """Arguments of ``maup-mj train`` (each field is a ``--flag``; see docstrings); the
+    scenario fields (``uavs``, ``speed``, ...) come from :class:`ScenarioOptions`."""
 
     # ---- experiment
     out: str = "runs/maup"
@@ -117,26 +108,6 @@ class Args:
     """parallel worlds B per environment step (None: 16 kinematic, 8 mujoco)"""
     episodes: int = 2000
     """training episodes, counted per world (one round of B worlds completes B episodes)"""
-
-    # ---- scenario (options of maup_mj.cli_common; defaults from maup_mj.params)
-    uavs: int = _SCENARIO.n_uavs
-    """number of UAVs M"""
-    speed: float = _SCENARIO.speed_mps
-    """flight speed V [m/s]"""
-    slots: int = _SCENARIO.n_slots
-    """slots per episode T"""
-    slot_seconds: float = _SCENARIO.slot_s
-    """slot duration tau [s]"""
-    area: float = _SCENARIO.area_side_m
-    """side S of the square area [m]"""
-    max_distance: float = _SCENARIO.max_distance_m
-    """maximum distance per slot d_max [m]"""
-    altitude: float = _SCENARIO.altitude_m
-    """flight altitude H [m]"""
-    boundary: str | None = None
-    """leaving the area: None/'terminate' (penalty, episode of that UAV ends; paper) or 'hover'"""
-    params: str = "paper"
-    """power parameter set 'paper' (Table I) or 'zeng'"""
 
     # ---- networks (paper)
     hidden: int = 128

@@ -30,12 +30,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from maup_mj.cli_common import ScenarioOptions
 from maup_mj.distributed.runners import eval_config
 from maup_mj.distributed.trial import Trial
-from maup_mj.params import ScenarioParams
 from maup_mj.train.trainer import Args
 
-_SCENARIO = ScenarioParams()
 KEY_FORMAT = 1
 """Version of the canonical form hashed into trial keys (bump to invalidate old results)."""
 
@@ -298,7 +297,7 @@ def _train_inputs(options: TrainTrialOptions) -> dict[str, Path]:
 
 # --------------------------------------------------------------------- built-in kind: eval
 @dataclass(frozen=True)
-class EvalOptions:
+class EvalOptions(ScenarioOptions):
     """Options of an ``eval`` trial: ``maup-mj eval`` of one policy in one scenario."""
 
     policy: str = "hover"
@@ -309,24 +308,6 @@ class EvalOptions:
     """episodes to evaluate"""
     seed: int = 0
     """seed of start positions and policy noise"""
-    uavs: int = _SCENARIO.n_uavs
-    """number of UAVs M"""
-    speed: float = _SCENARIO.speed_mps
-    """flight speed V [m/s]"""
-    slots: int = _SCENARIO.n_slots
-    """slots per episode T"""
-    slot_seconds: float = _SCENARIO.slot_s
-    """slot duration tau [s]"""
-    area: float = _SCENARIO.area_side_m
-    """side S of the square area [m]"""
-    max_distance: float = _SCENARIO.max_distance_m
-    """maximum distance per slot d_max [m]"""
-    altitude: float = _SCENARIO.altitude_m
-    """flight altitude H [m]"""
-    boundary: str | None = None
-    """leaving the area: 'terminate' or 'hover'; None: hover for 'random', else terminate"""
-    params: str = "paper"
-    """power parameter set 'paper' (Table I) or 'zeng'"""
 
     def __post_init__(self) -> None:
         if self.backend not in ("kinematic", "mujoco"):

@@ -12,18 +12,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-SCENARIO_OPTIONS = (
-    "uavs",
-    "speed",
-    "slots",
-    "slot_seconds",
-    "area",
-    "max_distance",
-    "altitude",
-    "boundary",
-    "params",
-)
-"""Scenario options shared with ``maup-mj eval`` / ``train`` (see maup_mj.cli_common)."""
+from maup_mj.cli_common import SCENARIO_OPTIONS
+
 FINAL_EVAL_OPTIONS = ("final_episodes", "final_seed", "final_checkpoint", "final_backend")
 """Options of a train trial that set the evaluation after training."""
 
