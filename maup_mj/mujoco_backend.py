@@ -542,23 +542,24 @@ class MujocoBackend:
         _, qvel = self._state()
         return np.array(qvel[:, :3]).reshape(self.n_worlds, self.n_uavs, 3)
 
-    def _state(self) -> tuple[np.ndarray, np.ndarray]:
-        """qpos (N, 7) and qvel (N, 6) of every drone (live views of MjData when possible)."""
+    def _gather(self, field: str, buffer: np.ndarray) -> np.ndarray:
+        """Field ``field`` of every chunk stacked over drones: a live view of MjData with one
+        chunk, else concatenated into the preallocated ``buffer``."""
         chunks = self._chunks
         if len(chunks) == 1:
-            return chunks[0].qpos.read(), chunks[0].qvel.read()
-        qpos = np.concatenate([c.qpos.read() for c in chunks], out=self._qpos_buffer)
-        qvel = np.concatenate([c.qvel.read() for c in chunks], out=self._qvel_buffer)
-        return qpos, qvel
+            return getattr(chunks[0], field).read()
+        return np.concatenate([getattr(c, field).read() for c in chunks], out=buffer)
+
+    def _state(self) -> tuple[np.ndarray, np.ndarray]:
+        """qpos (N, 7) and qvel (N, 6) of every drone."""
+        return self._gather("qpos", self._qpos_buffer), self._gather("qvel", self._qvel_buffer)
 
     def _rotor_sensors(self) -> tuple[np.ndarray, np.ndarray]:
         """Hub velocities in the rotor frames (N, 4, 3) [m/s] and thrusts (N, 4) [N]."""
-        chunks = self._chunks
-        if len(chunks) == 1:
-            return chunks[0].hub_velocity.read(), chunks[0].thrust.read()
-        velocity = np.concatenate([c.hub_velocity.read() for c in chunks], out=self._hub_buffer)
-        thrust = np.concatenate([c.thrust.read() for c in chunks], out=self._thrust_buffer)
-        return velocity, thrust
+        return (
+            self._gather("hub_velocity", self._hub_buffer),
+            self._gather("thrust", self._thrust_buffer),
+        )
 
     # ---------------------------------------------------------------------------- protocol
 
