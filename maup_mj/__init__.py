@@ -1,7 +1,18 @@
 """maup-mj: a physics-grounded MuJoCo quadrotor swarm for energy-efficient UAV traffic
-monitoring, built around the MAUP / Tiny MAUP paper."""
+monitoring, built around the MAUP / Tiny MAUP paper.
 
+``import maup_mj`` registers the Gymnasium ids (:data:`GYM_ENV_IDS`, entry points given as
+strings, so nothing else is imported) and offers PettingZoo's module conventions:
+:func:`parallel_env` (a :class:`maup_mj.env.MAUPParallelEnv`) and ``maup_mj.env(**kwargs)``
+(the AEC view, through ``pettingzoo.utils.parallel_to_aec``). ``maup_mj.env`` is also the
+module that defines the parallel environment; calling it builds the AEC environment.
+"""
+
+from __future__ import annotations
+
+import importlib
 import warnings
+from typing import TYPE_CHECKING, Any
 
 # `import mujoco` initialises glfw, which warns when no X display exists. maup-mj renders
 # off-screen only (EGL / OSMesa, see maup_mj.rendering), so that warning is noise here.
@@ -18,9 +29,56 @@ from maup_mj.params import (  # noqa: E402
     power_params,
 )
 
+if TYPE_CHECKING:
+    from maup_mj.env import MAUPParallelEnv
+
 __version__ = "0.1.0"
 
+GYM_ENV_IDS: dict[str, str] = {
+    "maup_mj/MAUP-v0": "kinematic",
+    "maup_mj/MAUP-MuJoCo-v0": "mujoco",
+}
+"""Registered Gymnasium ids and their backend. Each has an ``entry_point`` (the joint
+single-agent view :class:`maup_mj.gym_env.MAUPJointEnv`), a ``vector_entry_point`` (B worlds
+in one call, :class:`maup_mj.vector_env.MAUPVectorEnv`) and ``max_episode_steps`` = the
+default episode length T (pass ``max_episode_steps=config.scenario.n_slots`` to
+``gym.make`` when a config changes T)."""
+
+
+def register_envs() -> None:
+    """Register :data:`GYM_ENV_IDS` with Gymnasium (idempotent; run by ``import maup_mj``)."""
+    import gymnasium
+
+    default_slots = ScenarioParams().n_slots
+    for env_id, backend in GYM_ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                id=env_id,
+                entry_point="maup_mj.gym_env:MAUPJointEnv",
+                vector_entry_point="maup_mj.vector_env:MAUPVectorEnv",
+                max_episode_steps=default_slots,
+                kwargs={"backend": backend},
+            )
+
+
+def parallel_env(**kwargs: Any) -> MAUPParallelEnv:
+    """PettingZoo convention: the parallel environment, ``MAUPParallelEnv(**kwargs)``."""
+    from maup_mj.env import MAUPParallelEnv
+
+    return MAUPParallelEnv(**kwargs)
+
+
+def __getattr__(name: str) -> Any:
+    # `maup_mj.env` is imported on first use; the module is callable (the AEC factory).
+    if name == "env":
+        return importlib.import_module("maup_mj.env")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+register_envs()
+
 __all__ = [
+    "GYM_ENV_IDS",
     "PAPER_POWER",
     "ZENG_POWER",
     "CommParams",
@@ -29,5 +87,8 @@ __all__ = [
     "RewardParams",
     "ScenarioParams",
     "__version__",
+    "env",
+    "parallel_env",
     "power_params",
+    "register_envs",
 ]

@@ -9,6 +9,11 @@ the action is a point a = (a_x, a_y, a_d) of the cube [-1, 1]^3:
 * distance  d = d_max (a_d + 1) / 2.
 
 :func:`encode_actions` is the inverse (it returns the unit direction vector).
+
+Every environment view checks actions with :func:`validate_actions`: non-numeric input is a
+``TypeError``, NaN or inf a ``ValueError``, and finite components outside [-1, 1] are
+clipped to the cube by default (``out_of_range="clip"``), or rejected with a ``ValueError``
+when the environment is built with ``out_of_range_actions="raise"``.
 """
 
 from __future__ import annotations
@@ -20,14 +25,51 @@ ACTION_DIM = 3
 
 _TOLERANCE = 1e-6
 
+OUT_OF_RANGE_MODES = ("clip", "raise")
+"""What :func:`validate_actions` does with a finite component outside [-1, 1]."""
 
-def validate_actions(actions: np.ndarray, expected_shape: tuple[int, ...]) -> np.ndarray:
-    """Return ``actions`` as a float64 array after checking shape, finiteness and bounds.
+
+def validate_actions(
+    actions: np.ndarray, expected_shape: tuple[int, ...], out_of_range: str = "clip"
+) -> np.ndarray:
+    """Return ``actions`` as a float64 array in [-1, 1] after checking type, shape and values.
+
+    ========================  ==============================================================
+    input                     result
+    ========================  ==============================================================
+    not a real number array   :class:`TypeError` (strings, None, objects, complex, booleans)
+    wrong shape               :class:`ValueError` naming both shapes
+    NaN or +-inf              :class:`ValueError` naming the first indices
+    finite, outside [-1, 1]   clipped to [-1, 1] (``out_of_range="clip"``, the default, so
+                              raw Gaussian policy samples work) or :class:`ValueError`
+                              (``out_of_range="raise"``; values within 1e-6 of the bounds
+                              are always accepted and clipped)
+    ========================  ==============================================================
+
+    Args:
+        actions: Array-like of real numbers.
+        expected_shape: Required shape, e.g. (B, M, 3).
+        out_of_range: "clip" or "raise" (see the table).
 
     Raises:
-        ValueError: naming the shape, the non-finite entries or the out-of-range value.
+        TypeError: for a non-numeric input.
+        ValueError: for a bad shape, a non-finite entry, an out-of-range entry with
+            ``out_of_range="raise"`` or an unknown ``out_of_range``.
     """
-    array = np.asarray(actions, dtype=float)
+    if out_of_range not in OUT_OF_RANGE_MODES:
+        raise ValueError(
+            f"out_of_range = {out_of_range!r}; expected one of {list(OUT_OF_RANGE_MODES)}"
+        )
+    try:
+        array = np.asarray(actions)
+    except (TypeError, ValueError) as error:  # ragged nesting
+        raise TypeError(f"actions must be an array of real numbers ({error})") from error
+    if array.dtype.kind not in "iuf":
+        raise TypeError(
+            f"actions must be an array of real numbers, got {type(actions).__name__} with "
+            f"dtype {array.dtype}"
+        )
+    array = array.astype(np.float64, copy=False)
     if array.shape != expected_shape:
         raise ValueError(
             f"actions have shape {array.shape}, expected {expected_shape} "
@@ -37,11 +79,13 @@ def validate_actions(actions: np.ndarray, expected_shape: tuple[int, ...]) -> np
         raise ValueError(
             f"actions contain NaN or inf at indices {np.argwhere(~np.isfinite(array))[:4].tolist()}"
         )
-    worst = float(np.max(np.abs(array))) if array.size else 0.0
-    if worst > 1.0 + _TOLERANCE:
-        raise ValueError(
-            f"action components must lie in [-1, 1], got a value of magnitude {worst:.6g}"
-        )
+    if out_of_range == "raise":
+        worst = float(np.max(np.abs(array))) if array.size else 0.0
+        if worst > 1.0 + _TOLERANCE:
+            raise ValueError(
+                f"action components must lie in [-1, 1], got a value of magnitude {worst:.6g} "
+                "(out_of_range='raise'; the default 'clip' clips it)"
+            )
     return np.clip(array, -1.0, 1.0)
 
 

@@ -1,34 +1,86 @@
-"""PettingZoo ParallelEnv view of the MAUP task (one world), on either backend."""
+"""PettingZoo views of the MAUP task (one world), on either backend.
+
+PettingZoo module conventions: :func:`parallel_env` builds the parallel environment
+:class:`MAUPParallelEnv`, :func:`aec_env` the AEC environment (``parallel_to_aec``), and the
+module itself is callable, so ``maup_mj.env(**kwargs)`` is :func:`aec_env` (``import maup_mj``
+is enough for both). Keyword arguments are those of :class:`MAUPParallelEnv`.
+"""
 
 from __future__ import annotations
 
+import sys
+import types
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
 
+from maup_mj.actions import ACTION_DIM
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor
+
+RENDER_MODES = ("rgb_array",)
+"""Render modes of every maup-mj environment view (``None`` renders nothing)."""
+RENDER_FPS = 4
+"""Playback rate [frames/s] of rendered episodes: one frame per slot (tau = 4 s by default),
+so a video plays 16x faster than simulated time."""
+DONE_AGENT_MODES = ("remove", "keep")
+
+
+def check_render_mode(render_mode: str | None) -> str | None:
+    """Return ``render_mode`` if it is None or one of :data:`RENDER_MODES`.
+
+    Raises:
+        ValueError: naming the supported modes otherwise.
+    """
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(
+            f"render_mode {render_mode!r} is not supported; expected None or one of "
+            f"{list(RENDER_MODES)} (maup-mj renders off-screen only)"
+        )
+    return render_mode
 
 
 class MAUPParallelEnv(ParallelEnv):
     """M UAVs (agents ``uav_0`` ... ``uav_{M-1}``) monitoring a square area, one slot per step.
 
     Observations, action mapping and rewards are documented in :mod:`maup_mj.task` and
-    :mod:`maup_mj.actions`. An agent that leaves the area (boundary rule "terminate")
-    receives the penalty P1 and is removed from ``agents``; all agents are truncated after
-    T slots. ``state()`` returns the global state for centralised critics.
+    :mod:`maup_mj.actions`. All agents are truncated after T slots (:attr:`max_cycles`).
+    What happens to a UAV that leaves the area (boundary rule "terminate"; it receives the
+    penalty P1) depends on ``done_agents``:
+
+    * ``"remove"`` (default): it is terminated and removed from ``agents``; the others fly on.
+    * ``"keep"``: it stays in ``agents`` with zero observations and zero reward (its actions
+      are ignored) until the episode ends, so ``agents`` never changes during an episode, as
+      parameter sharing through SuperSuit (``pettingzoo_env_to_vec_env_v1``) requires. The
+      episode ends when no UAV is flying any more (after T slots, or earlier if every UAV
+      left); then every agent is done: terminated if it left the area, else truncated. The
+      info of every agent has ``"active"`` (False once it left).
+
+    ``state()`` returns the global state for centralised critics.
 
     Args:
         config: Problem definition; default :class:`MAUPConfig()`.
         backend: "kinematic" or "mujoco".
         backend_kwargs: Extra keyword arguments for the backend.
         monitor: Optional monitoring metrics (see :class:`maup_mj.task.Monitor`).
-        render_mode: None or "rgb_array" (MuJoCo backend; overview camera).
+        render_mode: None or "rgb_array" (see :mod:`maup_mj.env_render`: the camera grid of
+            the videos on MuJoCo, a top-down plot on the kinematic backend).
+        out_of_range_actions: "clip" (default) or "raise" for finite action components
+            outside [-1, 1] (see :func:`maup_mj.actions.validate_actions`).
+        done_agents: "remove" (default) or "keep" (see above).
+
+    Raises:
+        ValueError: for an unknown render mode, ``done_agents`` or backend.
     """
 
-    metadata = {"name": "maup_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
+    metadata = {
+        "name": "maup_v0",
+        "render_modes": list(RENDER_MODES),
+        "render_fps": RENDER_FPS,
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -37,41 +89,59 @@ class MAUPParallelEnv(ParallelEnv):
         backend_kwargs: dict[str, Any] | None = None,
         monitor: Monitor | None = None,
         render_mode: str | None = None,
+        out_of_range_actions: str = "clip",
+        done_agents: str = "remove",
     ) -> None:
-        if render_mode not in (None, *self.metadata["render_modes"]):
+        self.render_mode = check_render_mode(render_mode)
+        if done_agents not in DONE_AGENT_MODES:
             raise ValueError(
-                f"render_mode {render_mode!r} not in {[None, *self.metadata['render_modes']]}"
+                f"done_agents = {done_agents!r}; expected one of {list(DONE_AGENT_MODES)}"
             )
-        if render_mode is not None and backend != "mujoco":
-            raise ValueError("render_mode='rgb_array' needs backend='mujoco'")
-        self.render_mode = render_mode
-        self.world = BatchedMAUPEnv(config, 1, backend, backend_kwargs, monitor)
+        self.done_agents = done_agents
+        self.world = BatchedMAUPEnv(
+            config, 1, backend, backend_kwargs, monitor, out_of_range_actions=out_of_range_actions
+        )
         self.config = self.world.config
+        self.max_cycles = self.config.scenario.n_slots
         self.possible_agents = [f"uav_{i}" for i in range(self.world.n_uavs)]
         self.agents: list[str] = []
         low, high = self.world.observation_bounds()
-        self._observation_space = spaces.Box(low, high, dtype=np.float32)
-        self._action_space = spaces.Box(-1.0, 1.0, shape=(self.world.action_dim,), dtype=np.float32)
         s_low, s_high = self.world.state_bounds()
         self.state_space = spaces.Box(s_low, s_high, dtype=np.float32)
-        self._observation_spaces = {a: self._observation_space for a in self.possible_agents}
-        self._action_spaces = {a: self._action_space for a in self.possible_agents}
+        # One space object per agent, so seeding one agent's space leaves the others alone.
+        self.observation_spaces = {
+            a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {
+            a: spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
+            for a in self.possible_agents
+        }
         self._state = np.zeros(self.state_space.shape, dtype=np.float32)
-        self._renderer = None
+        self._left = np.zeros(self.world.n_uavs, dtype=bool)
+        self._renderer: Any = None
 
     def observation_space(self, agent: str) -> spaces.Box:
-        return self._observation_spaces[agent]
+        return self.observation_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Box:
-        return self._action_spaces[agent]
+        return self.action_spaces[agent]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator the environment draws its start positions from."""
+        return self.world.rng
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self.world.rng = value
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None:
             for i, agent in enumerate(self.possible_agents):
-                self._action_spaces[agent].seed(seed + i)
-                self._observation_spaces[agent].seed(seed + i)
+                self.action_spaces[agent].seed(seed + i)
+                self.observation_spaces[agent].seed(seed + i)
         # Only "start_xy_m" (M, 2) [m] is understood; other keys are ignored, as the
         # PettingZoo API test passes arbitrary options.
         world_options = None
@@ -80,8 +150,12 @@ class MAUPParallelEnv(ParallelEnv):
         observations, state = self.world.reset(seed=seed, options=world_options)
         self.agents = list(self.possible_agents)
         self._state = state[0]
+        self._left[:] = False
         obs = {a: observations[0, i].copy() for i, a in enumerate(self.possible_agents)}
-        return obs, {a: {} for a in self.agents}
+        infos: dict[str, dict[str, Any]] = {a: {} for a in self.agents}
+        if self.done_agents == "keep":
+            infos = {a: {"active": True} for a in self.agents}
+        return obs, infos
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
@@ -92,18 +166,18 @@ class MAUPParallelEnv(ParallelEnv):
             raise ValueError(
                 f"actions must be given for exactly the live agents {self.agents}; missing {missing}, unknown {unknown}"
             )
-        joint = np.zeros((1, self.world.n_uavs, self.world.action_dim))
+        was_active = self.world.active[0]
+        joint = np.zeros((1, self.world.n_uavs, ACTION_DIM))
         joint[..., 0] = 1.0
         for i, agent in enumerate(self.possible_agents):
             if agent in self.agents:
-                action = np.asarray(actions[agent], dtype=float)
-                if action.shape != (self.world.action_dim,):
-                    raise ValueError(
-                        f"action of {agent} has shape {action.shape}, expected ({self.world.action_dim},)"
-                    )
-                joint[0, i] = action
+                action = _agent_action(agent, actions[agent])
+                if was_active[i]:
+                    joint[0, i] = action
         observations, state, reward, terminated, truncated, info = self.world.step(joint)
         self._state = state[0]
+        if self.done_agents == "keep":
+            return self._step_keep(observations, reward, terminated, info, was_active)
         live = list(self.agents)
         index = {a: i for i, a in enumerate(self.possible_agents)}
         obs = {a: observations[0, index[a]].copy() for a in live}
@@ -114,23 +188,65 @@ class MAUPParallelEnv(ParallelEnv):
         self.agents = [a for a in live if not (terms[a] or truncs[a])]
         return obs, rewards, terms, truncs, infos
 
+    def _step_keep(
+        self,
+        observations: np.ndarray,
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        info: dict[str, np.ndarray],
+        was_active: np.ndarray,
+    ) -> tuple[dict, dict, dict, dict, dict]:
+        """The ``done_agents="keep"`` step: every agent stays until nobody flies."""
+        self._left |= terminated[0]
+        episode_over = self.world.done
+        obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        for i, agent in enumerate(self.possible_agents):
+            if was_active[i]:
+                obs[agent] = observations[0, i].copy()
+                rewards[agent] = float(reward[0, i])
+                infos[agent] = _agent_info(info, i)
+            else:
+                obs[agent] = np.zeros_like(observations[0, i])
+                rewards[agent] = 0.0
+                infos[agent] = {}
+            infos[agent]["active"] = bool(was_active[i] and not self._left[i])
+            terms[agent] = bool(episode_over and self._left[i])
+            truncs[agent] = bool(episode_over and not self._left[i])
+        if episode_over:
+            self.agents = []
+        return obs, rewards, terms, truncs, infos
+
     def state(self) -> np.ndarray:
         return self._state.copy()
 
     def render(self) -> np.ndarray | None:
+        """The current frame, (H, W, 3) uint8, or None when ``render_mode`` is None."""
         if self.render_mode is None:
             return None
         if self._renderer is None:
-            from maup_mj.rendering import OffscreenRenderer
+            from maup_mj.env_render import make_frame_renderer
 
-            self._renderer = OffscreenRenderer(self.world.backend.model)
-        return self._renderer.render(self.world.backend.data, camera="overview")
+            self._renderer = make_frame_renderer(self.world)
+        return self._renderer.render()
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
         self.world.close()
+
+
+def _agent_action(agent: str, action: Any) -> np.ndarray:
+    """One agent's action as an array of real numbers of shape (3,) (values checked later)."""
+    array = np.asarray(action)
+    if array.dtype.kind not in "iuf":
+        raise TypeError(
+            f"action of {agent} must be an array of real numbers, got {type(action).__name__} "
+            f"with dtype {array.dtype}"
+        )
+    if array.shape != (ACTION_DIM,):
+        raise ValueError(f"action of {agent} has shape {array.shape}, expected ({ACTION_DIM},)")
+    return array
 
 
 def _agent_info(info: dict[str, np.ndarray], index: int) -> dict[str, Any]:
@@ -146,3 +262,29 @@ def _agent_info(info: dict[str, np.ndarray], index: int) -> dict[str, Any]:
         elif array.ndim == 1:
             out[key] = array[0].item()
     return out
+
+
+def parallel_env(**kwargs: Any) -> MAUPParallelEnv:
+    """PettingZoo convention: the parallel environment, ``MAUPParallelEnv(**kwargs)``."""
+    return MAUPParallelEnv(**kwargs)
+
+
+def aec_env(**kwargs: Any) -> AECEnv:
+    """PettingZoo convention: the AEC environment, ``parallel_to_aec(MAUPParallelEnv(**kwargs))``."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(MAUPParallelEnv(**kwargs))
+
+
+raw_env = MAUPParallelEnv
+"""PettingZoo convention: the unwrapped environment class."""
+
+
+class _CallableModule(types.ModuleType):
+    """This module's type: calling the module, ``maup_mj.env(**kwargs)``, is :func:`aec_env`."""
+
+    def __call__(self, **kwargs: Any) -> AECEnv:
+        return aec_env(**kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

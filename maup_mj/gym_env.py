@@ -1,7 +1,9 @@
 """Gymnasium view: all UAVs as one agent (joint observation and action), for single-agent
 baselines and ``gymnasium.utils.env_checker.check_env``.
 
-Registered as ``maup_mj/MAUP-v0`` (kinematic) and ``maup_mj/MAUP-MuJoCo-v0`` (physics).
+``import maup_mj`` registers it as ``maup_mj/MAUP-v0`` (kinematic) and
+``maup_mj/MAUP-MuJoCo-v0`` (physics), with ``max_episode_steps`` = the default T and a
+vector entry point (:class:`maup_mj.vector_env.MAUPVectorEnv`).
 
 Version history:
     v0: initial release.
@@ -15,6 +17,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from maup_mj import register_envs
+from maup_mj.env import RENDER_FPS, RENDER_MODES, check_render_mode
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
@@ -24,9 +28,18 @@ class MAUPJointEnv(gym.Env):
     action = concatenated agent actions (M * 3), reward = sum over UAVs. The episode
     terminates when every UAV has left the area and truncates after T slots. Actions of
     UAVs that have left are ignored.
+
+    Args:
+        config: Problem definition; default :class:`MAUPConfig()`.
+        backend: "kinematic" or "mujoco".
+        backend_kwargs: Extra keyword arguments for the backend.
+        monitor: Optional monitoring metrics (see :class:`maup_mj.task.Monitor`).
+        render_mode: None or "rgb_array" (see :mod:`maup_mj.env_render`).
+        out_of_range_actions: "clip" (default) or "raise" for finite action components
+            outside [-1, 1] (see :func:`maup_mj.actions.validate_actions`).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": RENDER_FPS}
 
     def __init__(
         self,
@@ -34,19 +47,43 @@ class MAUPJointEnv(gym.Env):
         backend: str = "kinematic",
         backend_kwargs: dict[str, Any] | None = None,
         monitor: Monitor | None = None,
+        render_mode: str | None = None,
+        out_of_range_actions: str = "clip",
     ) -> None:
-        self.world = BatchedMAUPEnv(config, 1, backend, backend_kwargs, monitor)
+        self.render_mode = check_render_mode(render_mode)
+        self.world = BatchedMAUPEnv(
+            config, 1, backend, backend_kwargs, monitor, out_of_range_actions=out_of_range_actions
+        )
         m = self.world.n_uavs
         low, high = self.world.observation_bounds()
         self.observation_space = spaces.Box(np.tile(low, m), np.tile(high, m), dtype=np.float32)
         self.action_space = spaces.Box(
             -1.0, 1.0, shape=(m * self.world.action_dim,), dtype=np.float32
         )
+        self._renderer: Any = None
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator the environment draws its start positions from."""
+        return self.world.rng
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self.world.rng = value
+
+    # gymnasium.Env keeps its generator in `_np_random` (read by the env checker): the same one.
+    _np_random = np_random
+
+    @property
+    def np_random_seed(self) -> int | None:
+        """The seed of the last ``reset(seed=...)`` (None before any)."""
+        return getattr(self, "_np_random_seed", None)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
+        if seed is not None:
+            self._np_random_seed = seed
         world_options = None
         if options and "start_xy_m" in options:
             world_options = {"start_xy_m": np.asarray(options["start_xy_m"], dtype=float)[None]}
@@ -55,7 +92,12 @@ class MAUPJointEnv(gym.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         m, k = self.world.n_uavs, self.world.action_dim
-        array = np.asarray(action, dtype=float)
+        array = np.asarray(action)
+        if array.dtype.kind not in "iuf":
+            raise TypeError(
+                f"action must be an array of real numbers, got {type(action).__name__} with "
+                f"dtype {array.dtype}"
+            )
         if array.shape != (m * k,):
             raise ValueError(
                 f"action has shape {array.shape}, expected ({m * k},) = {m} UAVs x {k}"
@@ -74,17 +116,21 @@ class MAUPJointEnv(gym.Env):
             info_out,
         )
 
+    def render(self) -> np.ndarray | None:
+        """The current frame, (H, W, 3) uint8, or None when ``render_mode`` is None."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from maup_mj.env_render import make_frame_renderer
+
+            self._renderer = make_frame_renderer(self.world)
+        return self._renderer.render()
+
     def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
         self.world.close()
 
 
-def register_envs() -> None:
-    """Register the versioned Gymnasium ids (idempotent)."""
-    for env_id, backend in (("maup_mj/MAUP-v0", "kinematic"), ("maup_mj/MAUP-MuJoCo-v0", "mujoco")):
-        if env_id not in gym.registry:
-            gym.register(
-                id=env_id, entry_point="maup_mj.gym_env:MAUPJointEnv", kwargs={"backend": backend}
-            )
-
-
-register_envs()
+__all__ = ["MAUPJointEnv", "register_envs"]

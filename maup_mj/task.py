@@ -38,7 +38,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from maup_mj.actions import ACTION_DIM, displacement_m, validate_actions
+from maup_mj.actions import ACTION_DIM, OUT_OF_RANGE_MODES, displacement_m, validate_actions
 from maup_mj.backend import SlotBackend
 from maup_mj.comms import link_distance_m, received_power_w, shannon_rate_bps, sinr
 from maup_mj.energy import energy_lower_bound_j
@@ -109,6 +109,8 @@ class BatchedMAUPEnv:
         backend: "kinematic" (eq. 5) or "mujoco" (physics).
         backend_kwargs: Extra keyword arguments for the backend constructor.
         monitor: Optional per-slot monitoring metrics added to the info.
+        out_of_range_actions: "clip" (default) clips finite action components outside
+            [-1, 1]; "raise" rejects them (see :func:`maup_mj.actions.validate_actions`).
     """
 
     def __init__(
@@ -118,7 +120,14 @@ class BatchedMAUPEnv:
         backend: str = "kinematic",
         backend_kwargs: dict[str, Any] | None = None,
         monitor: Monitor | None = None,
+        out_of_range_actions: str = "clip",
     ) -> None:
+        if out_of_range_actions not in OUT_OF_RANGE_MODES:
+            raise ValueError(
+                f"out_of_range_actions = {out_of_range_actions!r}; expected one of "
+                f"{list(OUT_OF_RANGE_MODES)}"
+            )
+        self.out_of_range_actions = out_of_range_actions
         self.config = config or MAUPConfig()
         scenario = self.config.scenario
         self.backend_name = backend
@@ -151,6 +160,17 @@ class BatchedMAUPEnv:
         self._slot = 0
 
     # ----------------------------------------------------------------- properties
+    @property
+    def rng(self) -> np.random.Generator:
+        """The generator that draws the start positions (re-created by ``reset(seed=...)``)."""
+        return self._rng
+
+    @rng.setter
+    def rng(self, value: np.random.Generator) -> None:
+        if not isinstance(value, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(value).__name__}")
+        self._rng = value
+
     @property
     def slot(self) -> int:
         """Slots elapsed since reset."""
@@ -209,7 +229,7 @@ class BatchedMAUPEnv:
         )
 
     def lower_bound_j(self) -> float:
-        """Energy lower bound of one world, all UAVs, one episode [J] (DESIGN.md)."""
+        """Energy lower bound of one world, all UAVs, one episode [J] (:mod:`maup_mj.energy`)."""
         return self.n_uavs * energy_lower_bound_j(self.config.scenario, self.config.power)
 
     # ----------------------------------------------------------------- API
@@ -265,8 +285,9 @@ class BatchedMAUPEnv:
         """Advance every world by one slot.
 
         Args:
-            actions: (B, M, 3) in [-1, 1] (see :mod:`maup_mj.actions`); entries of inactive
-                UAVs are ignored.
+            actions: (B, M, 3) in [-1, 1] (see :mod:`maup_mj.actions`; finite values
+                outside are clipped unless ``out_of_range_actions="raise"``); entries of
+                inactive UAVs are ignored.
             observer: Optional callback of the MuJoCo backend, called with the simulated
                 time [s] every ``observer_period_s`` during the slot (video frames).
             observer_period_s: Observer period [s]; required with ``observer``.
@@ -278,7 +299,9 @@ class BatchedMAUPEnv:
         if self.done:
             raise RuntimeError("every episode has ended; call reset() before step()")
         scenario = self.config.scenario
-        actions = validate_actions(actions, (self.n_worlds, self.n_uavs, ACTION_DIM))
+        actions = validate_actions(
+            actions, (self.n_worlds, self.n_uavs, ACTION_DIM), self.out_of_range_actions
+        )
         active = self._active.copy()
         step_xy = np.where(active[..., None], displacement_m(actions, scenario.max_distance_m), 0.0)
         commanded = np.sqrt(np.sum(step_xy * step_xy, axis=-1))

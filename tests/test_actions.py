@@ -1,4 +1,4 @@
-"""Action mapping: continuity at w = 0 = 2 pi, inverse, validation."""
+"""Action mapping: continuity at w = 0 = 2 pi, inverse, validation (types, NaN, clipping)."""
 
 import numpy as np
 import pytest
@@ -39,4 +39,21 @@ def test_distance_fraction_endpoints():
 )
 def test_bad_actions_raise(actions, pattern):
     with pytest.raises(ValueError, match=pattern):
-        validate_actions(actions, (1, 2, 3))
+        validate_actions(actions, (1, 2, 3), out_of_range="raise")
+
+
+def test_finite_out_of_range_actions_are_clipped_by_default():
+    actions = np.array([[[1.01, -3.0, 0.5], [0.0, 0.0, 2.0]]])
+    np.testing.assert_array_equal(
+        validate_actions(actions, (1, 2, 3)), [[[1.0, -1.0, 0.5], [0.0, 0.0, 1.0]]]
+    )
+    with pytest.raises(ValueError, match="NaN"):
+        validate_actions(np.full((1, 2, 3), np.nan), (1, 2, 3))
+    with pytest.raises(ValueError, match="out_of_range"):
+        validate_actions(actions, (1, 2, 3), out_of_range="wrap")
+
+
+@pytest.mark.parametrize("actions", ["x", None, [[["a", "b", "c"]]], np.ones((1, 1, 3), complex)])
+def test_non_numeric_actions_raise_type_error(actions):
+    with pytest.raises(TypeError, match="real numbers"):
+        validate_actions(actions, (1, 1, 3))

@@ -1,0 +1,288 @@
+"""Gymnasium and PettingZoo conventions of the environment views (issue 11): registration,
+module factories, spaces dicts, action validation, seeding generators, rendering, the
+native vector environment and the parameter-sharing mode ``done_agents="keep"``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import api_test, parallel_api_test, render_test
+
+import maup_mj
+from maup_mj.env import MAUPParallelEnv
+from maup_mj.params import MAUPConfig, ScenarioParams
+from maup_mj.rendering import GLBackendError, select_gl_backend
+from maup_mj.vector_env import MAUPVectorEnv
+
+
+def small_config(**scenario) -> MAUPConfig:
+    defaults = {"n_slots": 6}
+    defaults.update(scenario)
+    return MAUPConfig(scenario=ScenarioParams(**defaults))
+
+
+@pytest.fixture(scope="module")
+def gl_backend() -> str:
+    try:
+        return select_gl_backend()
+    except GLBackendError as error:
+        pytest.skip(f"no off-screen OpenGL backend: {error}")
+
+
+# ----------------------------------------------------------------------------- registration
+def test_import_registers_every_id_without_importing_the_environments():
+    code = (
+        "import sys, gymnasium as gym, maup_mj\n"
+        "gym.register_envs(maup_mj)\n"
+        "assert set(maup_mj.GYM_ENV_IDS) <= set(gym.registry), list(gym.registry)\n"
+        "heavy = [m for m in ('mujoco', 'maup_mj.env', 'maup_mj.gym_env', 'maup_mj.rendering',"
+        " 'maup_mj.env_render', 'matplotlib', 'OpenGL', 'torch') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "env = gym.make('maup_mj/MAUP-v0')\n"
+        "assert env.spec.max_episode_steps == maup_mj.ScenarioParams().n_slots\n"
+        "print('ok')\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"
+
+
+def test_module_prefixed_id_imports_the_package():
+    code = (
+        "import gymnasium as gym\nenv = gym.make('maup_mj:maup_mj/MAUP-v0')\nprint(env.spec.id)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "maup_mj/MAUP-v0"
+
+
+def test_spec_max_episode_steps_truncates_at_t():
+    env = gym.make("maup_mj/MAUP-v0")
+    assert env.spec.max_episode_steps == 200
+    config = small_config(boundary="hover")
+    env = gym.make("maup_mj/MAUP-v0", config=config, max_episode_steps=config.scenario.n_slots)
+    env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert not terminated
+        steps += 1
+    assert steps == config.scenario.n_slots
+
+
+# ----------------------------------------------------------------------------- PettingZoo
+def test_pettingzoo_module_factories_and_spaces_dicts():
+    parallel = maup_mj.parallel_env(config=small_config(n_uavs=3))
+    assert isinstance(parallel, MAUPParallelEnv)
+    assert parallel.max_cycles == 6
+    assert set(parallel.observation_spaces) == set(parallel.possible_agents)
+    assert set(parallel.action_spaces) == set(parallel.possible_agents)
+    for agent in parallel.possible_agents:
+        assert parallel.observation_spaces[agent] is parallel.observation_space(agent)
+        assert parallel.action_spaces[agent] is parallel.action_space(agent)
+    aec = maup_mj.env(config=small_config(n_uavs=3))
+    assert aec.unwrapped.max_cycles == 6
+    api_test(aec, num_cycles=20)
+    from maup_mj import env as env_module
+
+    assert env_module.MAUPParallelEnv is MAUPParallelEnv  # still the module as well
+
+
+def test_keep_mode_parallel_api_and_zeroed_departed_agent():
+    config = small_config(n_uavs=3, area_side_m=100.0, n_slots=12)
+    parallel_api_test(MAUPParallelEnv(config, done_agents="keep"), num_cycles=50)
+    env = MAUPParallelEnv(config, done_agents="keep")
+    env.reset(seed=0, options={"start_xy_m": [[2.0, 50.0], [50.0, 50.0], [60.0, 50.0]]})
+    west = np.array([-1.0, 0.0, 1.0])  # 40 m west: uav_0 leaves the 100 m area
+    hover = np.array([1.0, 0.0, -1.0])
+    obs, rewards, terms, truncs, infos = env.step({"uav_0": west, "uav_1": hover, "uav_2": hover})
+    assert env.agents == env.possible_agents
+    assert rewards["uav_0"] == config.scenario.out_of_area_penalty
+    assert not terms["uav_0"] and infos["uav_0"]["active"] is False
+    for _ in range(config.scenario.n_slots - 1):
+        obs, rewards, terms, truncs, infos = env.step(dict.fromkeys(env.agents, hover))
+        assert np.all(obs["uav_0"] == 0.0) and rewards["uav_0"] == 0.0
+        assert rewards["uav_1"] > 0.0
+    assert env.agents == []
+    assert terms == {"uav_0": True, "uav_1": False, "uav_2": False}
+    assert truncs == {"uav_0": False, "uav_1": True, "uav_2": True}
+
+
+def test_np_random_is_the_generator_the_environment_uses():
+    parallel = MAUPParallelEnv(small_config())
+    joint = gym.make("maup_mj/MAUP-v0", config=small_config()).unwrapped
+    scenario = small_config().scenario
+    for env in (parallel, joint):
+        env.reset(seed=3)
+        assert env.np_random is env.world.rng
+        env.np_random = np.random.default_rng(11)
+        env.reset()
+        expected = np.random.default_rng(11).uniform(
+            scenario.start_margin_m,
+            scenario.area_side_m - scenario.start_margin_m,
+            size=(1, scenario.n_uavs, 2),
+        )
+        np.testing.assert_array_equal(env.world.positions_m[..., :2], expected)
+
+
+# ----------------------------------------------------------------------------- actions
+def test_actions_out_of_range_clipped_by_default_or_raise():
+    start = {"start_xy_m": [[200.0, 200.0], [100.0, 100.0]]}
+    clipped = MAUPParallelEnv(small_config())
+    exact = MAUPParallelEnv(small_config())
+    clipped.reset(seed=0, options=start)
+    exact.reset(seed=0, options=start)
+    _, r1, *_ = clipped.step({"uav_0": np.array([1.7, 0.0, 1.01]), "uav_1": np.zeros(3)})
+    _, r2, *_ = exact.step({"uav_0": np.array([1.0, 0.0, 1.0]), "uav_1": np.zeros(3)})
+    assert r1 == r2
+    strict = MAUPParallelEnv(small_config(), out_of_range_actions="raise")
+    strict.reset(seed=0)
+    with pytest.raises(ValueError, match=r"\[-1, 1\]"):
+        strict.step({a: np.array([1.01, 0.0, 0.0]) for a in strict.agents})
+    with pytest.raises(ValueError, match="out_of_range_actions"):
+        MAUPParallelEnv(small_config(), out_of_range_actions="wrap")
+
+
+@pytest.mark.parametrize("bad", [np.array([np.inf, 0.0, 0.0]), np.array([0.0, np.nan, 0.0])])
+def test_non_finite_actions_raise(bad):
+    env = gym.make("maup_mj/MAUP-v0", config=small_config()).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(np.concatenate([bad, np.zeros(3)]))
+
+
+@pytest.mark.parametrize("bad", ["abc", None, np.array(["1", "0", "0"]), np.array([1j, 0, 0])])
+def test_non_numeric_actions_raise_type_error(bad):
+    parallel = MAUPParallelEnv(small_config())
+    parallel.reset(seed=0)
+    with pytest.raises(TypeError, match="real numbers"):
+        parallel.step({"uav_0": bad, "uav_1": np.zeros(3)})
+    joint = gym.make("maup_mj/MAUP-v0", config=small_config()).unwrapped
+    joint.reset(seed=0)
+    with pytest.raises(TypeError, match="real numbers"):
+        joint.step(bad)
+
+
+# ----------------------------------------------------------------------------- rendering
+def test_render_mode_other_than_rgb_array_is_a_clear_error():
+    with pytest.raises(ValueError, match="rgb_array"):
+        MAUPParallelEnv(small_config(), render_mode="human")
+    with pytest.raises(ValueError, match="rgb_array"):
+        gym.make("maup_mj/MAUP-v0", render_mode="ansi")
+    assert MAUPParallelEnv.metadata["render_fps"] > 0
+    assert gym.make("maup_mj/MAUP-v0").metadata["render_fps"] > 0
+
+
+def test_kinematic_render_gymnasium_and_pettingzoo(tmp_path):
+    env = gym.make("maup_mj/MAUP-v0", config=small_config(), render_mode="rgb_array")
+    check_env(env.unwrapped)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 0
+    # A UAV's marker moves when the UAV moves: the frame changes.
+    env.step(np.tile([1.0, 0.0, 1.0], 2))
+    assert np.any(env.render() != frame)
+
+    video = gym.wrappers.RecordVideo(
+        gym.make("maup_mj/MAUP-v0", config=small_config(), render_mode="rgb_array"),
+        str(tmp_path / "videos"),
+        episode_trigger=lambda episode: True,
+        disable_logger=True,
+    )
+    video.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = video.step(video.action_space.sample())
+        done = terminated or truncated
+    video.close()
+    assert list((tmp_path / "videos").glob("*.mp4"))
+
+    # render_test's first call only reads the metadata with render_mode="human", which
+    # maup-mj rejects by design; it then renders every mode in metadata["render_modes"].
+    def env_fn(render_mode=None):
+        return maup_mj.env(
+            config=small_config(), render_mode=None if render_mode == "human" else render_mode
+        )
+
+    render_test(env_fn)
+
+
+@pytest.mark.render
+def test_mujoco_render_default_arguments_is_the_video_grid(gl_backend):
+    from maup_mj.vehicle import CAMERA_NAME
+    from maup_mj.video import GridLayout, resolve_cameras
+
+    config = small_config(n_slots=2)
+    env = maup_mj.parallel_env(config=config, backend="mujoco", render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    renderer = env._renderer
+    cameras = resolve_cameras(None, renderer.model, [f"drone_{j}/{CAMERA_NAME}" for j in range(2)])
+    assert renderer.cameras == cameras
+    assert cameras[0] == "overview" and cameras[1:3] == [
+        f"drone_{j}/{CAMERA_NAME}" for j in range(2)
+    ]
+    width, height = GridLayout.for_cameras(cameras, (320, 240)).frame_size
+    assert frame.shape == (height, width, 3) and frame.dtype == np.uint8
+    assert frame[:240, :320].std() > 0  # the overview shows the arena
+    # The physics model is untouched: no arena, no overview camera.
+    assert "overview" not in [
+        env.world.backend.model.camera(k).name for k in range(env.world.backend.model.ncam)
+    ]
+    env.close()
+
+    joint = gym.make("maup_mj/MAUP-MuJoCo-v0", config=config, render_mode="rgb_array")
+    joint.reset(seed=0)
+    assert joint.render().shape == frame.shape
+    joint.close()
+
+
+# ----------------------------------------------------------------------------- vector env
+def test_make_vec_vector_entry_point_steps_b_worlds_in_one_call():
+    config = small_config(boundary="hover")
+    vec = gym.make_vec(
+        "maup_mj/MAUP-v0", num_envs=3, vectorization_mode="vector_entry_point", config=config
+    )
+    assert isinstance(vec.unwrapped, MAUPVectorEnv)
+    assert vec.unwrapped.world.n_worlds == 3
+    assert vec.observation_space.shape == (3, 10) and vec.action_space.shape == (3, 6)
+    obs, _ = vec.reset(seed=4)
+    # The same world as the single environment with the same seed (world 0).
+    single, _ = gym.make("maup_mj/MAUP-v0", config=config).reset(seed=4)
+    np.testing.assert_array_equal(obs[0], single)
+    for step in range(config.scenario.n_slots):
+        obs, reward, terminated, truncated, _ = vec.step(vec.action_space.sample())
+        assert reward.shape == (3,) and np.all(reward > 0)
+        assert not terminated.any()
+        assert truncated.all() == (step == config.scenario.n_slots - 1)
+    # Next-step autoreset: actions ignored, first observations of new episodes.
+    obs, reward, terminated, truncated, _ = vec.step(vec.action_space.sample())
+    assert np.all(reward == 0.0) and not (terminated.any() or truncated.any())
+    assert np.all(obs[:, 4] == 0.0)  # time fraction of uav_0 back at 0
+    vec.close()
+
+
+def test_vector_env_terminates_worlds_whose_uavs_all_left_in_lockstep():
+    config = small_config(n_uavs=1, area_side_m=100.0, n_slots=4)
+    vec = MAUPVectorEnv(2, config=config, max_episode_steps=3)
+    vec.reset(seed=0, options={"start_xy_m": np.array([[[2.0, 50.0]], [[50.0, 50.0]]])})
+    west, hover = [-1.0, 0.0, 1.0], [1.0, 0.0, -1.0]
+    _, reward, terminated, truncated, _ = vec.step(np.array([west, hover]))
+    assert reward[0] == config.scenario.out_of_area_penalty
+    assert not (terminated.any() or truncated.any())
+    vec.step(np.array([hover, hover]))
+    _, reward, terminated, truncated, _ = vec.step(np.array([hover, hover]))
+    assert reward[0] == 0.0 and reward[1] > 0.0
+    assert terminated.tolist() == [True, False] and truncated.tolist() == [False, True]
+    with pytest.raises(ValueError, match="one integer"):
+        vec.reset(seed=[1, 2])
