@@ -144,3 +144,30 @@ def energy_model_kwargs(args: argparse.Namespace, config: MAUPConfig) -> dict[st
     from maup_mj.surrogate import energy_model_backend_kwargs
 
     return energy_model_backend_kwargs(args.energy_model, config.power.name)
+
+
+def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--rotor-model`` and ``--waypoint-mode`` (MuJoCo backend only)."""
+    from maup_mj.controllers.governor import WAYPOINT_MODES
+    from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS
+
+    parser.add_argument(
+        "--rotor-model",
+        choices=list(ROTOR_MODELS),
+        default=DEFAULT_ROTOR_MODEL,
+        help="rotor physics of the MuJoCo backend (default %(default)s; see docs/physics.md)",
+    )
+    parser.add_argument(
+        "--waypoint-mode",
+        choices=list(WAYPOINT_MODES),
+        default="stop",
+        help="MuJoCo backend: 'stop' flies, then hovers on each waypoint; 'through' arrives at "
+        "the waypoint at the slot end and carries on (default %(default)s)",
+    )
+
+
+def physics_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """MuJoCo backend keyword arguments for the physics options ({} on the kinematic one)."""
+    if getattr(args, "backend", "kinematic") != "mujoco":
+        return {}
+    return {"rotor_model": args.rotor_model, "waypoint_mode": args.waypoint_mode}

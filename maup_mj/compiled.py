@@ -59,6 +59,7 @@ from maup_mj.controllers import (
     ReferenceSample,
     WaypointReference,
 )
+from maup_mj.controllers.governor import GovernorState, governor_step
 from maup_mj.controllers.trajectory import DEFAULT_ACCELERATION_LEAD_S
 from maup_mj.rotor_power import RotorPowerModel
 
@@ -717,6 +718,74 @@ def control_step_kernel(
         )
 
 
+@_jit
+def governed_control_kernel(
+    governor: GovernorState,
+    t_s: float,
+    period_s: float,
+    lead_s: float,
+    through_speed_factor: float,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    quat: np.ndarray,
+    omega: np.ndarray,
+    yaw_ref: np.ndarray,
+    params: np.ndarray,
+    memory: np.ndarray,
+    out_reference: np.ndarray,
+    out_thrust: np.ndarray,
+    out_diag: np.ndarray,
+    out_saturated: np.ndarray,
+) -> None:
+    """Reference governor step at ``t_s`` [s] + cascade + mixer for N drones.
+
+    The governor (:func:`maup_mj.controllers.governor.governor_step`) gives each drone's
+    reference at ``t_s`` and advances it by ``period_s``; the sample is written to
+    ``out_reference`` (N, REF_WIDTH). Other arguments as in :func:`controller_kernel`.
+    """
+    n = position.shape[0]
+    _check_controller_arrays(
+        n,
+        position,
+        velocity,
+        quat,
+        omega,
+        yaw_ref,
+        params,
+        memory,
+        out_thrust,
+        out_diag,
+        out_saturated,
+    )
+    if _not_shape(governor.position_m, n, 3) or _not_shape(out_reference, n, REF_WIDTH):
+        raise ValueError("governor and out_reference must have N rows")
+    for i in range(n):
+        ref_position, ref_velocity, ref_acceleration, speed_limit = governor_step(
+            governor, i, t_s, period_s, lead_s, through_speed_factor
+        )
+        for k in range(3):
+            out_reference[i, REF_POSITION + k] = ref_position[k]
+            out_reference[i, REF_VELOCITY + k] = ref_velocity[k]
+            out_reference[i, REF_ACCELERATION + k] = ref_acceleration[k]
+        out_reference[i, REF_SPEED_LIMIT] = speed_limit
+        out_saturated[i] = _control_one(
+            params,
+            memory,
+            i,
+            _row3(position, i),
+            _row3(velocity, i),
+            (quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]),
+            _row3(omega, i),
+            ref_position,
+            ref_velocity,
+            ref_acceleration,
+            speed_limit,
+            yaw_ref[i],
+            out_thrust,
+            out_diag,
+        )
+
+
 # --- Rotor power ------------------------------------------------------------------------------
 # The Newton solves run step by step over all rotors (rotor loop innermost) rather than rotor
 # by rotor: the iterations of one rotor form a serial chain of sqrt and divisions, and
@@ -953,7 +1022,8 @@ _HELD_DRAG = 0  # 3 columns: drag force applied over the period [N]
 _HELD_PREVIOUS = 3  # 3 columns: position at the period start [m]
 _HELD_WIND_BODY = 6  # 3 columns: wind in the body frame at the period start [m/s]
 _HELD_IN_FLIGHT = 9  # fraction of the period before the reference arrives
-HELD_WIDTH = 10
+_HELD_REF_VELOCITY = 10  # 3 columns: reference velocity of the last control period [m/s]
+HELD_WIDTH = 13
 
 # Slot accumulators (n, SLOT_WIDTH) and per-rotor power sums (n, 3, 4); zero them per slot.
 SLOT_FLIGHT = 0  # sum of shaft power x in-flight fraction over samples [W]
@@ -961,7 +1031,9 @@ SLOT_DRAG = 1  # drag work [J]
 SLOT_PEAK_POWER = 2  # [W]
 SLOT_PEAK_TILT = 3  # [rad]
 SLOT_SATURATED = 4  # number of control periods with a saturated mixer
-SLOT_WIDTH = 5
+SLOT_MAX_TRACKING = 5  # largest |position - reference position| at a control period [m]
+SLOT_SPEED_JUMP = 6  # reference velocity change across the slot boundary [m/s]
+SLOT_WIDTH = 7
 TERM_INDUCED = 0  # rows of the (n, 3, 4) per-rotor sums over samples [W]
 TERM_AXIAL = 1
 TERM_PROFILE = 2
@@ -1021,7 +1093,7 @@ def mj_step_address() -> int:
 
 # The controller and rotor power kernels, compiled a second time for inlining into the fused
 # loop (the same Python functions, so the math has one source).
-_control_step_inlined = _jit_inline(control_step_kernel.py_func)
+_control_step_inlined = _jit_inline(governed_control_kernel.py_func)
 _rotor_power_inlined = _jit_inline(rotor_power_kernel.py_func)
 
 
@@ -1081,6 +1153,7 @@ def _start_control_period(
     drag_c: float,
     wind: np.ndarray,
     lead_s: float,
+    through_speed_factor: float,
     layout: np.ndarray,
     mj_arrays: tuple,
     controller: tuple,
@@ -1091,7 +1164,7 @@ def _start_control_period(
 ) -> int:
     """State read and checks, drag work, controller, held commands (one control period start)."""
     qpos, qvel, ctrl, qfrc, _ = mj_arrays
-    plan, params, memory, reference, thrust, diagnostics, saturated, yaw_ref = controller
+    governor, params, memory, reference, thrust, diagnostics, saturated, yaw_ref = controller
     state, _, held = work
     n = layout.shape[0]
     bad = _read_state(layout, qpos, qvel, state)
@@ -1104,9 +1177,11 @@ def _start_control_period(
         for c in range(3):
             held[i, _HELD_PREVIOUS + c] = state[i, _STATE_QPOS + c]
     _control_step_inlined(
-        plan,
+        governor,
         t_s,
+        period_s,
         lead_s,
+        through_speed_factor,
         state[:, _STATE_QPOS : _STATE_QPOS + 3],
         state[:, _STATE_QVEL : _STATE_QVEL + 3],
         state[:, _STATE_QPOS + 3 : _STATE_QPOS + 7],
@@ -1149,6 +1224,16 @@ def _start_control_period(
         for r in range(_N_ROTORS):
             ctrl[layout[i, LAYOUT_CTRL + r]] = thrust[i, r]
         totals[i, SLOT_PEAK_TILT] = max(totals[i, SLOT_PEAK_TILT], diagnostics[i, DIAG_TILT])
+        error = 0.0
+        jump = 0.0
+        for c in range(3):
+            error += (state[i, _STATE_QPOS + c] - reference[i, REF_POSITION + c]) ** 2
+            v_ref = reference[i, REF_VELOCITY + c]
+            jump += (v_ref - held[i, _HELD_REF_VELOCITY + c]) ** 2
+            held[i, _HELD_REF_VELOCITY + c] = v_ref
+        totals[i, SLOT_MAX_TRACKING] = max(totals[i, SLOT_MAX_TRACKING], math.sqrt(error))
+        if step == 0:
+            totals[i, SLOT_SPEED_JUMP] = math.sqrt(jump)
         if saturated[i]:
             totals[i, SLOT_SATURATED] += 1.0
         if flight_share >= 0.0:
@@ -1294,6 +1379,7 @@ def fused_slot_kernel(
     drag_c: float,
     wind: np.ndarray,
     lead_s: float,
+    through_speed_factor: float,
     layout: np.ndarray,
     mj_arrays: tuple,
     controller: tuple,
@@ -1324,17 +1410,19 @@ def fused_slot_kernel(
         first_arrival_s, last_arrival_s: Earliest and latest reference arrival of all drones
             of the batch [s] (the in-flight split of MujocoBackend._run_slot_python).
         drag_c: 0.5 rho S_FP [kg/m]. wind: (3,) world wind [m/s]. lead_s: Reference
-            acceleration preview [s].
+            acceleration preview [s]. through_speed_factor: ``through``-mode speed bound
+            as a multiple of V (see :mod:`maup_mj.controllers.governor`).
         layout: (n, LAYOUT_WIDTH) int64 MjData indices of the chunk's drones.
         mj_arrays: (qpos, qvel, ctrl, qfrc_applied, sensordata) of the chunk's MjData.
-        controller: (plan, params, memory, reference sample, thrust commands, diagnostics,
-            saturated, yaw reference): the chunk's rows of CompiledReference.plan_array and of
-            the CompiledController arrays (see CompiledController.control_step).
+        controller: (governor state, params, memory, reference sample, thrust commands,
+            diagnostics, saturated, yaw reference): the chunk's rows of the
+            :class:`~maup_mj.controllers.governor.GovernorState` and of the CompiledController
+            arrays (see CompiledController.governed_step).
         power: (params, scratch (3, n, 4), induced, axial, profile, induced velocity, vortex
             flags, shaft, unclamped, energy, unclamped energy, vortex time): the chunk's rows
             of the CompiledRotorPower buffers (warm-started from the induced velocity).
         work: (state (n, STATE_WIDTH), sensors (3, n, 4), held (n, HELD_WIDTH)) scratch.
-        arrival_s: (n,) reference arrival times [s] (t0 for inactive drones).
+        arrival_s: (n,) reference arrival times [s] (the governor's, inf until arrival).
         totals: (n, SLOT_WIDTH) accumulators. terms: (n, 3, 4) per-rotor power sums [W].
         status: (3,) float64: on failure (drone row, control period index, tilt [rad]).
 
@@ -1365,6 +1453,7 @@ def fused_slot_kernel(
                 drag_c,
                 wind,
                 lead_s,
+                through_speed_factor,
                 layout,
                 mj_arrays,
                 controller,
@@ -1691,6 +1780,44 @@ class CompiledController(CascadedPIDController):
             reference.plan_array,
             float(t_s),
             reference.acceleration_lead_s,
+            position,
+            velocity,
+            quat,
+            omega,
+            yaw_ref,
+            self.params,
+            self.memory,
+            self.reference_buffer,
+            out_thrust,
+            self.diagnostics,
+            self.saturated,
+        )
+
+    def governed_step(
+        self,
+        governor: object,
+        t_s: float,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        quat: np.ndarray,
+        omega: np.ndarray,
+        yaw_ref: np.ndarray,
+        out_thrust: np.ndarray,
+    ) -> None:
+        """Reference governor step at ``t_s`` + controller step, one compiled call.
+
+        Args:
+            governor: A :class:`~maup_mj.controllers.governor.ReferenceGovernor` (same N); its
+                state advances by one control period.
+            t_s: Absolute time [s].
+            position, velocity, quat, omega, yaw_ref, out_thrust: As in :meth:`step_arrays`.
+        """
+        governed_control_kernel(
+            governor.state,
+            float(t_s),
+            self.dt_s,
+            governor.acceleration_lead_s,
+            governor.through_speed_factor,
             position,
             velocity,
             quat,

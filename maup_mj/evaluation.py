@@ -10,6 +10,7 @@ from tqdm.auto import tqdm
 
 from maup_mj.baselines import Policy
 from maup_mj.energy import slot_energy_j
+from maup_mj.finite import check_result
 from maup_mj.params import MAUPConfig, ScenarioParams
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
@@ -52,6 +53,7 @@ def evaluate(
     totals: dict[str, float] = {}
     monitor_sums: dict[str, float] = {}
     monitor_count = 0
+    quality: dict[str, float] = {}
     out_of_area = 0
     slots_flown = 0.0
     remaining = episodes
@@ -86,6 +88,7 @@ def evaluate(
             for key, value in info.items():
                 if key.startswith("energy_") and key != "energy_j" and key.endswith("_j"):
                     totals[key] = totals.get(key, 0.0) + float(np.sum(value))
+            _add_flight_quality(quality, info, active)
             for key in ("vehicles_seen", "road_coverage"):
                 if key in info:
                     monitor_sums[key] = monitor_sums.get(key, 0.0) + float(np.mean(info[key]))
@@ -128,7 +131,39 @@ def evaluate(
     }
     for key, value in monitor_sums.items():
         result[key] = value / max(monitor_count, 1)
+    result.update(_flight_quality_summary(quality, totals, episodes))
+    check_result(result, "evaluation result")  # no NaN / inf leaves (issue 12)
     return result
+
+
+def _add_flight_quality(quality: dict[str, float], info: dict, active: np.ndarray) -> None:
+    """Accumulate the physics backend's waypoint-following diagnostics of one slot."""
+    if "waypoint_reached" not in info:
+        return
+    flown = float(active.sum())
+    quality["slots"] = quality.get("slots", 0.0) + flown
+    quality["reached"] = quality.get("reached", 0.0) + float(info["waypoint_reached"][active].sum())
+    for key in ("max_tracking_error_m", "reference_speed_jump_mps"):
+        if np.any(active):
+            quality[key] = max(quality.get(key, 0.0), float(info[key][active].max()))
+
+
+def _flight_quality_summary(
+    quality: dict[str, float], totals: dict[str, float], episodes: int
+) -> dict[str, Any]:
+    """Physics-backend summary keys: waypoint following and shaft / electrical energy."""
+    if not quality:
+        return {}
+    summary: dict[str, Any] = {
+        "waypoint_reached_fraction": quality["reached"] / max(quality["slots"], 1.0),
+        "max_tracking_error_m": quality.get("max_tracking_error_m", 0.0),
+        "reference_speed_jump_mps": quality.get("reference_speed_jump_mps", 0.0),
+    }
+    if "energy_shaft_j" in totals:
+        summary["shaft_energy_j"] = totals["energy_shaft_j"] / episodes
+    if "energy_electrical_j" in totals:
+        summary["electrical_energy_j"] = totals["energy_electrical_j"] / episodes
+    return summary
 
 
 def traffic_monitor(scenario: ScenarioParams, seed: int) -> Monitor:

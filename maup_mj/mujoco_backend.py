@@ -1,9 +1,10 @@
 """Slot dynamics in MuJoCo: rigid-body quadrotors, cascaded PID and the rotor power model.
 
 One :meth:`MujocoBackend.fly_slot` is one slot of tau seconds of B worlds x M drones. At the
-slot start every active drone gets a rest-to-rest straight-line reference from where its
-reference is (the previous waypoint) to its new waypoint at the scenario altitude (cruise
-speed V, acceleration limit a_max). One vectorised cascaded PID call serves every drone of
+slot start every active drone's reference governor gets its new waypoint at the scenario
+altitude (cruise speed V, acceleration limit a_max); the reference continues from its current
+position and velocity (see :mod:`maup_mj.controllers.governor` for the ``stop`` and
+``through`` waypoint modes). One vectorised cascaded PID call serves every drone of
 every world at ``control_hz`` with a zero-order hold over k physics steps
 (``mj_step(nstep=k)``); MuJoCo integrates the rigid bodies at the model's 500 Hz with the
 motors' first-order lag. Fuselage drag F = -0.5 rho S_FP |v - w| (v - w) acts at each centre
@@ -23,17 +24,16 @@ the power evaluations, so the default samples once per control period. Energy sp
 reference reaches the waypoint is flight energy, the rest hover energy (split inside the
 control period that contains the arrival).
 
-Hot path: with ``compiled=True`` (default) the whole slot loop runs in compiled code,
-:func:`maup_mj.compiled.fused_slot_kernel`: state read and checks, drag bookkeeping, reference,
-cascaded PID and mixer, motor and drag writes, MuJoCo's C ``mj_step`` (called through its
-address from numba) and the rotor power, so Python runs once per physics chunk and slot, or
-once per chunk and observer segment when an observer is given (every chunk reaches the observer
-time before the observer is called). :meth:`MujocoBackend._run_slot_python` is the same loop in
-Python, kept as the readable reference (``compiled=False`` runs it on the NumPy classes);
-tests/test_fused_slot.py checks that the compiled loop reproduces it bit for bit on the numba
-kernels and to ~1e-9 on the NumPy classes. MuJoCo warnings are checked at every slot's start
-and end, as in the Python loop. The kernels release the GIL, so ``threads > 1`` steps the
-chunks in parallel. Layout: the drones are simulated in "physics chunks", each one
+Hot path: the whole slot loop runs in compiled code,
+:func:`maup_mj.compiled.fused_slot_kernel`: state read and checks, drag bookkeeping, the
+reference governor (:mod:`maup_mj.controllers.governor`), cascaded PID and mixer, motor and
+drag writes, MuJoCo's C ``mj_step`` (called through its address from numba) and the rotor
+power, so Python runs once per physics chunk and slot, or once per chunk and observer segment
+when an observer is given (every chunk reaches the observer time before the observer is
+called). It is the only slot loop; the NumPy controller in :mod:`maup_mj.controllers` is the
+oracle the compiled controller is tested against (tests/test_compiled.py). MuJoCo warnings are
+checked at every slot's start and end. The kernels release the GIL, so ``threads > 1`` steps
+the chunks in parallel. Layout: the drones are simulated in "physics chunks", each one
 :class:`mujoco.MjModel` of up to ``drones_per_model`` drones with its own
 :class:`mujoco.MjData`. MuJoCo's site transmission costs O(n_actuators x n_dofs) per step, so
 one model of 64 drones steps at about 350k drone-steps/s on this machine while models of 8
@@ -44,7 +44,6 @@ drones reach about 840k (``maup-mj bench physics`` prints both layouts).
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -53,10 +52,9 @@ import mujoco
 import numpy as np
 
 from maup_mj.backend import SlotResult
-from maup_mj.controllers.cascade import CascadedPIDController, DroneState
 from maup_mj.controllers.gains import ControllerGains
-from maup_mj.controllers.trajectory import WaypointReference
-from maup_mj.params import MAUPConfig
+from maup_mj.controllers.governor import WAYPOINT_MODES, ReferenceGovernor, governor_rows
+from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
 from maup_mj.rotor_power import ROTOR_SPEED_MODES, RotorPowerModel
 from maup_mj.swarm_model import SwarmModel, build_swarm, drone_prefix
 
@@ -71,13 +69,18 @@ EXTRA_KEYS: tuple[str, ...] = (
     "energy_profile_j",
     "energy_axial_j",
     "energy_unclamped_j",
+    "energy_shaft_j",
     "energy_drag_j",
     "mean_power_w",
     "peak_power_w",
     "peak_tilt_deg",
     "saturation_time_s",
     "tracking_error_m",
+    "max_tracking_error_m",
     "waypoint_reached",
+    "residual_distance_m",
+    "arrival_time_s",
+    "reference_speed_jump_mps",
     "vortex_ring_time_s",
 )
 """Keys of :attr:`SlotResult.extras` of this backend, each (B, M)."""
@@ -204,7 +207,10 @@ class MujocoBackend:
         control_hz: Controller rate [Hz]; its period must be an integer multiple of the
             model timestep and the slot an integer multiple of the period.
         max_accel_mps2: Acceleration limit a_max of the reference trajectory [m/s^2].
-        rotor_speed_mode: "constant" (eq. 4's constant rotor speed) or "fixed-pitch".
+        rotor_speed_mode: Legacy name of the momentum rotor models: "constant" or
+            "fixed-pitch" (give this or ``rotor_model``, not both).
+        rotor_model: One of :data:`maup_mj.params.ROTOR_MODELS` (default
+            :data:`maup_mj.params.DEFAULT_ROTOR_MODEL`).
         gains: Controller gains (default :class:`ControllerGains`).
         arena: Scenery to attach the drones into (see :func:`maup_mj.swarm_model.build_swarm`);
             only allowed when every drone fits in one physics chunk.
@@ -214,15 +220,12 @@ class MujocoBackend:
             chunk; a world larger than this gets a chunk of its own); None: one model.
         power_every_physics_step: Evaluate the rotor power after every physics step instead
             of once per control period (slower; for accuracy checks).
-        compiled: Run the whole slot loop in compiled code
-            (:func:`maup_mj.compiled.fused_slot_kernel`: reference, controller, drag, MuJoCo's
-            C ``mj_step`` and rotor power, one call per physics chunk and observer segment;
-            same math as the NumPy classes, checked to 1e-9 by tests/test_fused_slot.py,
-            tests/test_compiled.py and tests/test_mujoco_backend.py); False runs the Python
-            slot loop on the NumPy reference implementations.
         threads: Worker threads that step the physics chunks of the compiled slot loop in
             parallel (the kernels release the GIL); 1 steps them one after another. Results
             do not depend on it.
+        waypoint_mode: ``"stop"`` (fly, then hover on the waypoint) or ``"through"`` (arrive
+            at the waypoint at the slot end and carry on); see
+            :mod:`maup_mj.controllers.governor`.
 
     Attributes:
         swarm: Swarm model of the first physics chunk (all worlds when there is one chunk;
@@ -244,15 +247,16 @@ class MujocoBackend:
         *,
         control_hz: float = 250.0,
         max_accel_mps2: float = 10.0,
-        rotor_speed_mode: str = "constant",
+        rotor_speed_mode: str | None = None,
+        rotor_model: str | None = None,
         gains: ControllerGains | None = None,
         arena: object | None = None,
         wind_mps: Sequence[float] = (0.0, 0.0, 0.0),
         camera_fovy_deg: float | None = None,
         drones_per_model: int | None = DEFAULT_DRONES_PER_MODEL,
         power_every_physics_step: bool = False,
-        compiled: bool = True,
         threads: int = 1,
+        waypoint_mode: str = "stop",
     ) -> None:
         if not isinstance(config, MAUPConfig):
             raise ValueError(f"config must be a MAUPConfig, got {type(config).__name__}")
@@ -260,10 +264,7 @@ class MujocoBackend:
             raise ValueError(f"n_worlds must be an int >= 1, got {n_worlds!r}")
         _check_positive("control_hz", control_hz, "Hz")
         _check_positive("max_accel_mps2", max_accel_mps2, "m/s^2")
-        if rotor_speed_mode not in ROTOR_SPEED_MODES:
-            raise ValueError(
-                f"rotor_speed_mode {rotor_speed_mode!r} is not one of {ROTOR_SPEED_MODES}"
-            )
+        rotor_model, rotor_speed_mode = _resolve_rotor_model(rotor_model, rotor_speed_mode)
         if gains is None:
             gains = ControllerGains()
         elif not isinstance(gains, ControllerGains):
@@ -284,6 +285,8 @@ class MujocoBackend:
 
         if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
             raise ValueError(f"threads must be an int >= 1, got {threads!r}")
+        if waypoint_mode not in WAYPOINT_MODES:
+            raise ValueError(f"waypoint_mode {waypoint_mode!r} is not one of {WAYPOINT_MODES}")
 
         self.config = config
         self.n_worlds = int(n_worlds)
@@ -330,6 +333,7 @@ class MujocoBackend:
         self.wind_mps = wind
         self.power_every_physics_step = bool(power_every_physics_step)
         self.rotor_speed_mode = rotor_speed_mode
+        self.rotor_model = rotor_model
 
         vehicle = self.swarm.vehicle
         self.vehicle = vehicle
@@ -345,16 +349,12 @@ class MujocoBackend:
         props = vehicle.to_controller(self.drag_coefficient_kgpm)
         self.threads = int(threads)
         self._thread_pool: ThreadPoolExecutor | None = None
-        self.compiled = bool(compiled)
-        if self.compiled:
-            from maup_mj.compiled import CompiledController, CompiledReference, CompiledRotorPower
+        from maup_mj.compiled import CompiledController, CompiledRotorPower
 
-            self.controller = CompiledController(props, gains, n, self.control_period_s)
-            self.reference = CompiledReference(n)
-            self._compiled_power = CompiledRotorPower(self.power_model, n)
-        else:
-            self.controller = CascadedPIDController(props, gains, n, self.control_period_s)
-            self.reference = WaypointReference(n)
+        self.controller = CompiledController(props, gains, n, self.control_period_s)
+        self.reference = ReferenceGovernor(n, waypoint_mode)
+        self.waypoint_mode = waypoint_mode
+        self._compiled_power = CompiledRotorPower(self.power_model, n)
         self._yaw_ref = np.zeros(n)
         self._thrust_command = np.zeros((n, vehicle.n_rotors))
         self._induced_guess = np.zeros((n, vehicle.n_rotors))
@@ -364,9 +364,7 @@ class MujocoBackend:
         self._thrust_buffer = np.zeros((n, vehicle.n_rotors))
         self._physics_steps = 0
         self._is_reset = False
-        self._fused_slot = False
-        if self.compiled:
-            self._build_fused_chunks()
+        self._build_fused_chunks()
 
     def _build_chunks(
         self, worlds_per_chunk: int, arena: object | None, camera_fovy_deg: float | None
@@ -419,27 +417,22 @@ class MujocoBackend:
     def _build_fused_chunks(self) -> None:
         """Prepare the compiled slot loop (:func:`maup_mj.compiled.fused_slot_kernel`).
 
-        Falls back to the Python loop over the same compiled kernels (with a warning) when
-        MuJoCo's C library cannot be located.
+        Raises:
+            RuntimeError: If MuJoCo's C library cannot be located.
+            ValueError: If the vehicle does not have 4 rotors (the mixer is written for 4).
         """
         from maup_mj import compiled as kernels
 
-        try:
-            self._mj_step_address = kernels.mj_step_address()
-        except (RuntimeError, OSError, AttributeError) as error:
-            warnings.warn(
-                f"compiled slot loop unavailable ({error}); using the Python slot loop",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            return
+        self._mj_step_address = kernels.mj_step_address()
         if self.vehicle.n_rotors != 4:
-            return  # the compiled controller and mixer are written for 4 rotors
+            raise ValueError(
+                f"the compiled controller and mixer need 4 rotors, the vehicle has "
+                f"{self.vehicle.n_rotors}"
+            )
         n, rotors = self._n, self.vehicle.n_rotors
-        self._lead_s = float(self.reference.acceleration_lead_s)
         self._slot_totals = np.zeros((n, kernels.SLOT_WIDTH))
         self._slot_terms = np.zeros((n, 3, rotors))
-        self._arrival_s = np.zeros(n)
+        governor = self.reference.state
         controller, power = self.controller, self._compiled_power
         fused = []
         for chunk in self._chunks:
@@ -473,7 +466,7 @@ class MujocoBackend:
                         data.sensordata,
                     ),
                     controller=(
-                        self.reference.plan_array[rows],
+                        governor_rows(governor, rows),
                         controller.params,
                         controller.memory[rows],
                         controller.reference_buffer[rows],
@@ -501,14 +494,13 @@ class MujocoBackend:
                         np.zeros((3, count, rotors)),
                         np.zeros((count, kernels.HELD_WIDTH)),
                     ),
-                    arrival_s=self._arrival_s[rows],
+                    arrival_s=governor.arrival_s[rows],
                     totals=self._slot_totals[rows],
                     terms=self._slot_terms[rows],
                     status=np.zeros(3),
                 )
             )
         self._fused_chunks = fused
-        self._fused_slot = True
 
     # ----------------------------------------------------------------------------- accessors
 
@@ -600,8 +592,9 @@ class MujocoBackend:
         self.controller.reset()
         self.reference.hold(position, 0.0)
         self._induced_guess[:] = self.power_model.hover_induced_velocity_mps(hover)
-        if self.compiled:
-            self._compiled_power.induced_velocity_mps[:] = self._induced_guess
+        self._compiled_power.induced_velocity_mps[:] = self._induced_guess
+        for fused in self._fused_chunks:
+            fused.work[2].fill(0.0)  # held values (last reference velocity among them)
         self._physics_steps = 0
         self._is_reset = True
         return position.reshape(self.n_worlds, self.n_uavs, 3)
@@ -655,26 +648,29 @@ class MujocoBackend:
         t0 = self.time_s
         self._check_warnings(t0, t0)
         reference = self.reference
-        # Segments start where the reference is (the previous goal once it has arrived),
-        # not at the measured position, so the reference stays continuous and a waypoint
-        # equal to the previous one is a pure hold.
-        start = reference.sample(t0).position_m
+        # The reference keeps its position and velocity; only the goal changes, so the
+        # reference velocity is continuous across the slot boundary. Inactive drones hold.
         goal = np.empty((n, 3))
         goal[:, :2] = target.reshape(n, 2)
         goal[:, 2] = scenario.altitude_m
-        goal[~mask] = start[~mask]
-        reference.plan(start, goal, t0, scenario.speed_mps, self.max_accel_mps2, mask)
-        if not mask.all():
-            reference.hold(start, t0, ~mask)
-        arrival = np.where(mask, reference.arrival_time_s, t0)
+        tau = scenario.slot_s
+        reference.set_waypoints(goal, t0, tau, scenario.speed_mps, self.max_accel_mps2, mask)
+        goal = np.where(mask[:, None], goal, reference.state.goal_m)
 
-        totals = self._run_slot(t0, arrival, observer, observer_steps)
+        totals = self._run_slot(t0, observer, observer_steps)
 
         qpos, qvel = self._state()
         end_position = np.array(qpos[:, :3])
         tracking = np.linalg.norm(end_position - goal, axis=1)
-        tau = scenario.slot_s
-        flight_time = np.clip(arrival - t0, 0.0, tau)
+        arrival = reference.state.arrival_s
+        t_end = t0 + tau
+        arrived = arrival <= t_end + 1e-9
+        if self.waypoint_mode == "through":
+            reached = tracking <= WAYPOINT_TOLERANCE_M
+        else:
+            reached = arrived & (tracking <= WAYPOINT_TOLERANCE_M)
+        flight_time = np.clip(np.where(arrived, arrival, t_end) - t0, 0.0, tau)
+        residual = np.linalg.norm(reference.state.position_m - goal, axis=1)
         on = mask.astype(np.float64)
         energy = totals["flight"] + totals["hover"]
         extras = {
@@ -682,13 +678,18 @@ class MujocoBackend:
             "energy_profile_j": totals["profile"],
             "energy_axial_j": totals["axial"],
             "energy_unclamped_j": totals["induced"] + totals["profile"] + totals["axial"],
+            "energy_shaft_j": energy,
             "energy_drag_j": totals["drag"],
             "mean_power_w": energy / tau,
             "peak_power_w": totals["peak_power"],
             "peak_tilt_deg": np.degrees(totals["peak_tilt"]),
             "saturation_time_s": totals["saturation"],
             "tracking_error_m": tracking,
-            "waypoint_reached": (tracking <= WAYPOINT_TOLERANCE_M).astype(np.float64),
+            "max_tracking_error_m": totals["max_tracking"],
+            "waypoint_reached": reached.astype(np.float64),
+            "residual_distance_m": residual,
+            "arrival_time_s": flight_time,
+            "reference_speed_jump_mps": totals["speed_jump"],
             "vortex_ring_time_s": totals["vortex"],
         }
         return SlotResult(
@@ -760,19 +761,15 @@ class MujocoBackend:
     def _run_slot(
         self,
         t0: float,
-        arrival: np.ndarray,
         observer: Callable[[float], None] | None,
         observer_steps: int,
     ) -> dict[str, np.ndarray]:
         """The hot loop: control, physics and power sampling for one slot."""
-        if self._fused_slot:
-            return self._run_slot_fused(t0, arrival, observer, observer_steps)
-        return self._run_slot_python(t0, arrival, observer, observer_steps)
+        return self._run_slot_fused(t0, observer, observer_steps)
 
     def _run_slot_fused(
         self,
         t0: float,
-        arrival: np.ndarray,
         observer: Callable[[float], None] | None,
         observer_steps: int,
     ) -> dict[str, np.ndarray]:
@@ -793,18 +790,18 @@ class MujocoBackend:
         totals, terms = self._slot_totals, self._slot_terms
         totals.fill(0.0)
         terms.fill(0.0)
-        self._arrival_s[:] = arrival
         timing = (
             k,
             steps_per_sample,
             float(t0),
             self.control_period_s,
             sample_dt,
-            float(arrival.min()),
-            float(arrival.max()),
+            -math.inf,  # arrivals are found during the slot: split every period per drone
+            math.inf,
             self.drag_coefficient_kgpm,
             self.wind_mps,
-            self._lead_s,
+            self.reference.acceleration_lead_s,
+            self.reference.through_speed_factor,
         )
         stops: list[int] = []
         if observer_steps:
@@ -836,6 +833,8 @@ class MujocoBackend:
             "peak_tilt": totals[:, kernels.SLOT_PEAK_TILT].copy(),
             "saturation": totals[:, kernels.SLOT_SATURATED] * self.control_period_s,
             "vortex": power.vortex_ring_time_s.copy(),
+            "max_tracking": totals[:, kernels.SLOT_MAX_TRACKING].copy(),
+            "speed_jump": totals[:, kernels.SLOT_SPEED_JUMP].copy(),
         }
 
     def _run_fused_segment(
@@ -890,154 +889,6 @@ class MujocoBackend:
             reason = "tilted past 90 deg" if tilted else "has a non-finite position or velocity"
             self._raise_diverged(t0 + step * self.control_period_s, t0, index, reason)
 
-    def _run_slot_python(
-        self,
-        t0: float,
-        arrival: np.ndarray,
-        observer: Callable[[float], None] | None,
-        observer_steps: int,
-    ) -> dict[str, np.ndarray]:
-        """The slot loop in Python (the readable reference of :meth:`_run_slot_fused`)."""
-        n = self._n
-        rotors = self.vehicle.n_rotors
-        drag_c = self.drag_coefficient_kgpm
-        wind = self.wind_mps
-        has_wind = bool(np.any(wind != 0.0))
-        period = self.control_period_s
-        k = self.physics_steps_per_control
-        substeps = k if self.power_every_physics_step else 1
-        sample_dt = period / substeps
-        steps_per_sample = k // substeps
-        controller = self.controller
-        reference = self.reference
-        compiled = self.compiled
-        if compiled:
-            power = self._compiled_power
-            power.reset_energy()
-        thrust_command = self._thrust_command
-        yaw_ref = self._yaw_ref
-
-        shaft_total = np.zeros(n)
-        flight = np.zeros(n)
-        induced = np.zeros((n, rotors))
-        profile = np.zeros((n, rotors))
-        axial = np.zeros((n, rotors))
-        drag_loss = np.zeros(n)
-        peak_power = np.zeros(n)
-        peak_tilt = np.zeros(n)
-        saturated_steps = np.zeros(n)
-        vortex_samples = np.zeros(n)
-        drag = np.zeros((n, 3))
-        previous_position = None
-        first_arrival, last_arrival = float(arrival.min()), float(arrival.max())
-
-        for step in range(self.control_steps_per_slot):
-            t = t0 + step * period
-            qpos, qvel = self._state()
-            self._check_state(qpos, qvel, t, t0)
-            position = qpos[:, :3]
-            if previous_position is not None:
-                # The drag force was constant over the period: its work is F . displacement.
-                drag_loss -= _row_dot(drag, position - previous_position)
-            previous_position = np.array(position)
-            velocity = qvel[:, :3]
-            if compiled:
-                controller.control_step(
-                    reference,
-                    t,
-                    position,
-                    velocity,
-                    qpos[:, 3:7],
-                    qvel[:, 3:6],
-                    yaw_ref,
-                    thrust_command,
-                )
-                tilt, saturated = controller.tilt_rad, controller.saturated
-            else:
-                state = DroneState(position, velocity, qpos[:, 3:7], qvel[:, 3:6])
-                out = controller(state, reference.sample(t), yaw_ref)
-                thrust_command[:] = out.thrusts_n
-                tilt, saturated = out.tilt_rad, out.saturated
-            if tilt.max() > 0.5 * math.pi:
-                self._raise_diverged(t, t0, int(np.argmax(tilt)), "tilted past 90 deg")
-            air = velocity - wind if has_wind else velocity
-            np.multiply(air, (-drag_c * np.sqrt(_row_dot(air, air)))[:, None], out=drag)
-            self._write_controls(thrust_command, drag)
-            np.maximum(peak_tilt, tilt, out=peak_tilt)
-            saturated_steps += saturated
-            # Fraction of this control period before the reference reaches the waypoint.
-            if t >= last_arrival:
-                in_flight = None
-            elif t + period <= first_arrival:
-                in_flight = 1.0
-            else:
-                in_flight = np.clip((arrival - t) * (1.0 / period), 0.0, 1.0)
-            wind_body = self._wind_in_body(qpos[:, 3:7]) if has_wind else None
-
-            for _ in range(substeps):
-                self._step_physics(steps_per_sample, observer, observer_steps)
-                hub, thrust = self._rotor_sensors()
-                if wind_body is not None:
-                    hub = hub - wind_body[:, None, :]
-                v_perp = hub[..., 2]
-                v_par = np.hypot(hub[..., 0], hub[..., 1])
-                if compiled:
-                    # Accumulates shaft energy and vortex-ring time itself (dt_s > 0).
-                    power.evaluate(thrust, v_perp, v_par, warm_start=True, dt_s=sample_dt)
-                    shaft = power.shaft_w
-                    induced += power.induced_w
-                    axial += power.axial_w
-                    profile += power.profile_w
-                else:
-                    terms = self.power_model.evaluate(
-                        thrust,
-                        v_perp,
-                        v_par,
-                        induced_guess_mps=self._induced_guess,
-                        check_inputs=False,
-                    )
-                    self._induced_guess = terms.induced_velocity_mps
-                    rotor = terms.induced_w + terms.axial_w
-                    rotor += terms.profile_w
-                    np.maximum(rotor, 0.0, out=rotor)
-                    shaft = rotor.sum(axis=1)
-                    shaft_total += shaft
-                    induced += terms.induced_w
-                    axial += terms.axial_w
-                    profile += terms.profile_w
-                    vortex_samples += terms.vortex_ring.any(axis=1)
-                if in_flight is not None:
-                    flight += shaft * in_flight
-                np.maximum(peak_power, shaft, out=peak_power)
-
-        t_end = t0 + self.control_steps_per_slot * period
-        qpos, qvel = self._state()
-        self._check_state(qpos, qvel, t_end, t0)
-        self._check_warnings(t_end, t0)
-        drag_loss -= _row_dot(drag, qpos[:, :3] - previous_position)
-        flight *= sample_dt
-        if compiled:
-            self._induced_guess[:] = power.induced_velocity_mps
-            energy = power.energy_j.copy()
-            vortex_time = power.vortex_ring_time_s.copy()
-        else:
-            energy = shaft_total * sample_dt
-            vortex_time = vortex_samples * sample_dt
-        # Split so that flight + hover == energy exactly and neither is negative.
-        hover = np.maximum(energy - flight, 0.0)
-        return {
-            "flight": energy - hover,
-            "hover": hover,
-            "induced": induced.sum(axis=1) * sample_dt,
-            "profile": profile.sum(axis=1) * sample_dt,
-            "axial": axial.sum(axis=1) * sample_dt,
-            "drag": drag_loss,
-            "peak_power": peak_power,
-            "peak_tilt": peak_tilt,
-            "saturation": saturated_steps * period,
-            "vortex": vortex_time,
-        }
-
     def _wind_in_body(self, quaternion_wxyz: np.ndarray) -> np.ndarray:
         """The wind vector in every drone's body frame, (N, 3) [m/s]."""
         w = quaternion_wxyz[:, :1]
@@ -1080,6 +931,24 @@ class MujocoBackend:
                     f"warning(s) {kinds} (counts {numbers[numbers > 0].tolist()}) in physics "
                     f"model {index} (worlds {first}..)"
                 )
+
+
+def _resolve_rotor_model(rotor_model: str | None, rotor_speed_mode: str | None) -> tuple[str, str]:
+    """(rotor model name, momentum rotor-speed mode) from either argument."""
+    if rotor_speed_mode is not None:
+        if rotor_model is not None:
+            raise ValueError("give rotor_model or rotor_speed_mode, not both")
+        if rotor_speed_mode not in ROTOR_SPEED_MODES:
+            raise ValueError(
+                f"rotor_speed_mode {rotor_speed_mode!r} is not one of {ROTOR_SPEED_MODES}"
+            )
+        name = {"constant": "momentum-constant-speed", "fixed-pitch": "momentum-fixed-pitch"}
+        return name[rotor_speed_mode], rotor_speed_mode
+    rotor_model = DEFAULT_ROTOR_MODEL if rotor_model is None else rotor_model
+    if rotor_model not in ROTOR_MODELS:
+        raise ValueError(f"rotor_model {rotor_model!r} is not one of {ROTOR_MODELS}")
+    mode = "fixed-pitch" if rotor_model == "momentum-fixed-pitch" else "constant"
+    return rotor_model, mode
 
 
 def _row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:

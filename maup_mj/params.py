@@ -24,6 +24,13 @@ STANDARD_GRAVITY = 9.80665
 """m/s^2. Used only to derive the nominal vehicle mass from the 20 N weight of Table I;
 simulations take gravity from the compiled MuJoCo model."""
 
+ROTOR_MODELS: tuple[str, ...] = ("momentum-constant-speed", "momentum-fixed-pitch")
+"""Rotor models of the MuJoCo backend: momentum theory with the rotor speed held at its hover
+value (eq. 4's assumption) or following thrust as on a fixed-pitch propeller."""
+
+DEFAULT_ROTOR_MODEL = "momentum-constant-speed"
+"""Rotor model of the MuJoCo backend unless one is given."""
+
 BoundaryRule = Literal["terminate", "hover"]
 PowerSetName = Literal["paper", "zeng"]
 
