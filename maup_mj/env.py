@@ -56,7 +56,7 @@ class MAUPParallelEnv(ParallelEnv):
       parameter sharing through SuperSuit (``pettingzoo_env_to_vec_env_v1``) requires. The
       episode ends when no UAV is flying any more (after T slots, or earlier if every UAV
       left); then every agent is done: terminated if it left the area, else truncated. The
-      info of every agent has ``"active"`` (False once it left).
+      step info of every agent has ``"active"`` (False once it left).
 
     ``state()`` returns the global state for centralised critics.
 
@@ -152,10 +152,7 @@ class MAUPParallelEnv(ParallelEnv):
         self._state = state[0]
         self._left[:] = False
         obs = {a: observations[0, i].copy() for i, a in enumerate(self.possible_agents)}
-        infos: dict[str, dict[str, Any]] = {a: {} for a in self.agents}
-        if self.done_agents == "keep":
-            infos = {a: {"active": True} for a in self.agents}
-        return obs, infos
+        return obs, {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:

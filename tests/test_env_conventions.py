@@ -182,7 +182,7 @@ def test_render_mode_other_than_rgb_array_is_a_clear_error():
     assert gym.make("maup_mj/MAUP-v0").metadata["render_fps"] > 0
 
 
-def test_kinematic_render_gymnasium_and_pettingzoo(tmp_path):
+def test_kinematic_render_gymnasium():
     env = gym.make("maup_mj/MAUP-v0", config=small_config(), render_mode="rgb_array")
     check_env(env.unwrapped)
     env.reset(seed=0)
@@ -193,6 +193,9 @@ def test_kinematic_render_gymnasium_and_pettingzoo(tmp_path):
     env.step(np.tile([1.0, 0.0, 1.0], 2))
     assert np.any(env.render() != frame)
 
+
+def test_record_video_wrapper(tmp_path):
+    pytest.importorskip("moviepy")  # RecordVideo's encoder (dev extra)
     video = gym.wrappers.RecordVideo(
         gym.make("maup_mj/MAUP-v0", config=small_config(), render_mode="rgb_array"),
         str(tmp_path / "videos"),
@@ -206,6 +209,9 @@ def test_kinematic_render_gymnasium_and_pettingzoo(tmp_path):
         done = terminated or truncated
     video.close()
     assert list((tmp_path / "videos").glob("*.mp4"))
+
+
+def test_pettingzoo_render_test():
 
     # render_test's first call only reads the metadata with render_mode="human", which
     # maup-mj rejects by design; it then renders every mode in metadata["render_modes"].

@@ -1,0 +1,166 @@
+"""MAPPO with TorchRL on the PettingZoo MAUP env: decentralised actors with shared
+parameters, a centralised critic over all UAVs' observations (the torchrl multi-agent PPO
+recipe).
+
+``done_agents="keep"`` keeps every UAV in ``agents`` until the episode ends (a UAV that left
+the area gets zero observations and reward), so TorchRL's ``PettingZooWrapper`` sees a fixed
+group ``uav`` of M agents and needs no action masks.
+
+Run: ``python examples/torchrl_mappo.py --iterations 50 --frames 1000`` (the defaults are a
+smoke-test budget that learns nothing useful).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import warnings
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
+from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+import maup_mj
+
+GROUP = "uav"
+
+# TorchRL warns that it was tested with another PettingZoo version; the wrapper works here.
+warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested")
+
+
+def make_env(config: maup_mj.MAUPConfig, seed: int) -> TransformedEnv:
+    """The MAUP parallel env wrapped for TorchRL (one group "uav", episode returns summed)."""
+    env = PettingZooWrapper(
+        maup_mj.parallel_env(config=config, done_agents="keep"),
+        group_map={GROUP: [f"uav_{i}" for i in range(config.scenario.n_uavs)]},
+        use_mask=False,
+        seed=seed,
+    )
+    return TransformedEnv(
+        env, RewardSum(in_keys=[env.reward_key], out_keys=[(GROUP, "episode_reward")])
+    )
+
+
+def main(argv: list[str] | None = None) -> dict[str, float]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--iterations", type=int, default=2, help="collect/train rounds")
+    parser.add_argument("--frames", type=int, default=64, help="environment steps per round")
+    parser.add_argument("--uavs", type=int, default=2)
+    parser.add_argument("--slots", type=int, default=8, help="episode length T")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    torch.manual_seed(args.seed)
+
+    config = maup_mj.MAUPConfig(
+        scenario=maup_mj.ScenarioParams(n_uavs=args.uavs, n_slots=args.slots)
+    )
+    env = make_env(config, args.seed)
+    m = config.scenario.n_uavs
+    obs_dim = env.observation_spec[GROUP, "observation"].shape[-1]
+    action_spec = env.full_action_spec[GROUP, "action"]
+    action_dim = action_spec.shape[-1]
+
+    # Decentralised actor, parameters shared by every UAV.
+    actor_net = nn.Sequential(
+        MultiAgentMLP(
+            n_agent_inputs=obs_dim,
+            n_agent_outputs=2 * action_dim,
+            n_agents=m,
+            centralised=False,
+            share_params=True,
+            depth=2,
+            num_cells=64,
+            activation_class=nn.Tanh,
+        ),
+        NormalParamExtractor(),
+    )
+    actor = ProbabilisticActor(
+        TensorDictModule(
+            actor_net,
+            in_keys=[(GROUP, "observation")],
+            out_keys=[(GROUP, "loc"), (GROUP, "scale")],
+        ),
+        spec=action_spec,
+        in_keys=[(GROUP, "loc"), (GROUP, "scale")],
+        out_keys=[(GROUP, "action")],
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=True,
+    )
+    # Centralised critic: every UAV's value from all UAVs' observations.
+    critic = TensorDictModule(
+        MultiAgentMLP(
+            n_agent_inputs=obs_dim,
+            n_agent_outputs=1,
+            n_agents=m,
+            centralised=True,
+            share_params=True,
+            depth=2,
+            num_cells=64,
+            activation_class=nn.Tanh,
+        ),
+        in_keys=[(GROUP, "observation")],
+        out_keys=[(GROUP, "state_value")],
+    )
+
+    collector = Collector(
+        env,
+        actor,
+        frames_per_batch=args.frames,
+        total_frames=args.frames * args.iterations,
+        auto_register_policy_transforms=True,
+    )
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(args.frames),
+        sampler=SamplerWithoutReplacement(),
+        batch_size=args.frames // 2,
+    )
+    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, entropy_coeff=1e-3)
+    loss.set_keys(
+        reward=env.reward_key,
+        action=env.action_key,
+        sample_log_prob=(GROUP, "action_log_prob"),
+        value=(GROUP, "state_value"),
+        done=(GROUP, "done"),
+        terminated=(GROUP, "terminated"),
+    )
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.99, lmbda=0.95)
+    optimiser = torch.optim.Adam(loss.parameters(), lr=3e-4)
+
+    frames, mean_return = 0, float("nan")
+    for batch in collector:
+        with torch.no_grad():
+            loss.value_estimator(
+                batch,
+                params=loss.critic_network_params,
+                target_params=loss.target_critic_network_params,
+            )
+        buffer.extend(batch.reshape(-1))
+        for _ in range(2):  # epochs
+            for _ in range(2):  # minibatches of half the batch
+                sample = buffer.sample()
+                terms = loss(sample)
+                total = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
+                optimiser.zero_grad()
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
+                optimiser.step()
+        collector.update_policy_weights_()
+        frames += batch.numel()
+        done = batch.get(("next", GROUP, "done"))
+        if done.any():
+            mean_return = float(batch.get(("next", GROUP, "episode_reward"))[done].mean())
+    collector.shutdown()
+    summary = {"frames": float(frames), "mean_episode_return": mean_return}
+    print(json.dumps(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    main()
