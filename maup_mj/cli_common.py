@@ -118,6 +118,17 @@ def config_from_args(args: argparse.Namespace, *, policy: str | None = None) -> 
     return MAUPConfig(scenario=scenario, power=power_params(args.params))
 
 
+def seed_argument(text: str) -> int:
+    """argparse type of ``--seed``: an integer >= 0 (NumPy seeds cannot be negative)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be an integer >= 0")
+    return value
+
+
 def print_json(obj: Any) -> None:
     """Print one JSON object on stdout."""
     json.dump(obj, sys.stdout, indent=2, sort_keys=False)

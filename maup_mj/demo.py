@@ -11,11 +11,12 @@ seed as a reference.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
 
+from maup_mj.atomic import ensure_folder, write_json, write_text
+from maup_mj.cli_common import seed_argument
 from maup_mj.evaluation import evaluate
 from maup_mj.params import MAUPConfig, ScenarioParams, power_params
 from maup_mj.registry import SHIPPED_POLICIES, load_policy
@@ -49,7 +50,9 @@ def add_demo_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--params", choices=["paper", "zeng"], default="paper", help="power parameter set"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of start, traffic and policy")
+    parser.add_argument(
+        "--seed", type=seed_argument, default=0, help="seed (>= 0) of start, traffic and policy"
+    )
     parser.add_argument(
         "--out", type=Path, default=Path("videos/demo"), help="output folder (default %(default)s)"
     )
@@ -74,7 +77,7 @@ def run_demo(args: argparse.Namespace) -> int:
     scenario = ScenarioParams(n_uavs=args.uavs, n_slots=args.slots, speed_mps=args.speed)
     config = MAUPConfig(scenario=scenario, power=power_params(args.params))
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_folder(out, option="--out")
     started = time.perf_counter()
     policy = load_policy(policy_name, config)
     print(f"maup-mj demo: {policy_name} flies {args.uavs} UAVs for {args.slots} slots on MuJoCo")
@@ -88,9 +91,9 @@ def run_demo(args: argparse.Namespace) -> int:
                 load_policy(name, config), config, "mujoco", 1, args.seed, progress=True
             )
     report = _report(policy_name, config, video, baselines, time.perf_counter() - started)
-    (out / "energy_report.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out / "energy_report.json", report)
     markdown = _markdown(report)
-    (out / "energy_report.md").write_text(markdown)
+    write_text(out / "energy_report.md", markdown)
     print()
     print(markdown)
     print(f"video:  {video['video']}")

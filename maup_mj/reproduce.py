@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from maup_mj import atomic
 from maup_mj.params import ScenarioParams
 
 _SCENARIO = ScenarioParams()
@@ -504,12 +505,8 @@ def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
     columns: list[str] = []
     for row in rows:
         columns.extend(name for name in row if name not in columns)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({name: _format_cell(row.get(name)) for name in columns})
+    cells = [{name: _format_cell(row.get(name)) for name in columns} for row in rows]
+    atomic.write_csv(path, cells, header=columns)
     return path
 
 
@@ -825,9 +822,8 @@ def plot_widths(path: Path, eval_rows: Sequence[dict[str, Any]], title: str) -> 
 
 
 def _save(figure: Any, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
     figure.tight_layout()
-    figure.savefig(path, dpi=DPI)
+    atomic.write_with(path, lambda temporary: figure.savefig(temporary, dpi=DPI))
     _pyplot().close(figure)
     return path
 
@@ -1130,7 +1126,7 @@ def write_readme(
         "",
     ]
     path = out / "README.md"
-    path.write_text("\n".join(lines))
+    atomic.write_text(path, "\n".join(lines))
     return path
 
 

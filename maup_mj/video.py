@@ -17,7 +17,7 @@ policy (a missing checkpoint fails at once), the GL backend and the camera names
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
 import math
 import os
 import queue
@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 from tqdm.auto import tqdm
 
+from maup_mj.atomic import atomic_path, write_json, write_with
 from maup_mj.energy import slot_energy_j
 from maup_mj.monitoring import TrafficMonitor
 from maup_mj.params import MAUPConfig, ScenarioParams
@@ -329,7 +330,13 @@ def draw_overview_overlay(
 
 # --------------------------------------------------------------------------- output
 class VideoSink:
-    """H.264 MP4 writer (imageio-ffmpeg, yuv420p) that can also save every frame as PNG."""
+    """H.264 MP4 writer (imageio-ffmpeg, yuv420p) that can also save every frame as PNG.
+
+    The video is encoded into a temporary file beside ``path`` and renamed onto it by
+    :meth:`close` (:mod:`maup_mj.atomic`); :meth:`abort`, or leaving a ``with`` block by
+    an exception, removes the temporary file, so a failed or interrupted render never
+    replaces an existing video.
+    """
 
     def __init__(
         self,
@@ -350,8 +357,10 @@ class VideoSink:
         self.frame_size = frame_size
         self.frames_dir = frames_dir
         self.count = 0
+        self._output = atomic_path(self.path)
+        self._temporary = self._output.__enter__()
         self._writer = imageio_ffmpeg.write_frames(
-            str(self.path),
+            str(self._temporary),
             frame_size,
             fps=fps,
             codec="libx264",
@@ -362,29 +371,57 @@ class VideoSink:
             ffmpeg_log_level="error",
             output_params=["-preset", preset, "-crf", str(crf), "-movflags", "+faststart"],
         )
-        self._writer.send(None)
+        try:
+            self._writer.send(None)
+        except BaseException as error:
+            self._output.__exit__(type(error), error, error.__traceback__)
+            raise
 
     def write(self, frame: np.ndarray) -> None:
         """Append one (H, W, 3) uint8 RGB frame."""
         self._writer.send(np.ascontiguousarray(frame))
         if self.frames_dir is not None:
-            cv2.imwrite(
-                str(self.frames_dir / f"frame_{self.count:06d}.png"),
-                cv2.cvtColor(frame, cv2.COLOR_RGB2BGR),
+            image = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
+            write_with(
+                self.frames_dir / f"frame_{self.count:06d}.png",
+                lambda temporary: cv2.imwrite(str(temporary), image),
             )
         self.count += 1
 
     def close(self) -> None:
-        """Finish the file (waits for ffmpeg)."""
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+        """Finish the file (waits for ffmpeg) and rename it onto :attr:`path`."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+        except BaseException as error:
+            self._output.__exit__(type(error), error, error.__traceback__)
+            raise
+        self._output.__exit__(None, None, None)
+
+    def abort(self) -> None:
+        """Stop ffmpeg and delete the unfinished file; :attr:`path` keeps its old content."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        error = RuntimeError("video aborted")
+        try:
+            writer.close()
+        except BaseException:  # ffmpeg may already have failed; the file goes anyway
+            pass
+        finally:
+            with contextlib.suppress(RuntimeError):
+                self._output.__exit__(RuntimeError, error, None)
 
     def __enter__(self) -> VideoSink:
         return self
 
-    def __exit__(self, *exc_info: object) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc_info: object) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
 
 
 # --------------------------------------------------------------------------- the episode
@@ -718,6 +755,7 @@ def _run_episode(
         model, traffic, monitor, layout, down, scenario, sink, bar, threaded=settings.threaded
     )
     recorder = _EpisodeRecorder(env, monitor, worker)
+    finished = False
     try:
         options = None
         if start == "road":
@@ -733,11 +771,15 @@ def _run_episode(
             for key in metrics:
                 metrics[key].append(np.asarray(info[key][0], dtype=float))
         worker.finish()
+        finished = True
     finally:
         try:
             worker.finish()
         finally:
-            sink.close()
+            if finished:
+                sink.close()
+            else:
+                sink.abort()
             bar.close()
     wall_s = time.perf_counter() - started
     frame_work_s = worker.render_s + worker.hud_s + worker.encode_s
@@ -786,7 +828,7 @@ def _run_episode(
             "power_set": config.power.name,
         },
     }
-    summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(summary_path, summary)
     return summary
 
 
@@ -832,7 +874,7 @@ def _annotate(
 # --------------------------------------------------------------------------- CLI
 def add_render_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj render`` (see :func:`render_episode`)."""
-    from maup_mj.cli_common import add_scenario_arguments
+    from maup_mj.cli_common import add_scenario_arguments, seed_argument
 
     parser = subparsers.add_parser(
         "render",
@@ -856,7 +898,10 @@ def add_render_command(subparsers: argparse._SubParsersAction) -> None:
         help="slot dynamics; videos need the physics backend (default %(default)s)",
     )
     parser.add_argument(
-        "--seed", type=int, default=0, help="seed of start positions, policy and traffic"
+        "--seed",
+        type=seed_argument,
+        default=0,
+        help="seed (>= 0) of start positions, policy and traffic",
     )
     parser.add_argument(
         "--out",

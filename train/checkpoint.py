@@ -43,6 +43,7 @@ import torch
 from maup_mj.train.networks import Actor
 
 import maup_mj
+from maup_mj.atomic import atomic_path
 from maup_mj.params import (
     CommParams,
     MAUPConfig,
@@ -154,10 +155,8 @@ def save_checkpoint(path: str | Path, checkpoint: dict[str, Any]) -> Path:
     """Validate and write ``checkpoint`` to ``path`` atomically (write, then rename)."""
     validate_checkpoint(checkpoint)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(path.name + ".tmp")
-    torch.save(checkpoint, temporary)
-    temporary.replace(path)
+    with atomic_path(path) as temporary:
+        torch.save(checkpoint, temporary)
     return path
 
 
@@ -178,10 +177,21 @@ def load_checkpoint(path_or_dict: str | Path | dict[str, Any]) -> dict[str, Any]
             checkpoint = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as error:  # torch raises many types for a corrupt file
             raise ValueError(
-                f"checkpoint {str(path)!r} is not a readable torch file: {error}"
+                f"checkpoint {str(path)!r} is not a readable torch file "
+                f"({_short_reason(error)}); pass a file written by maup-mj train, prune or "
+                "export --format policy"
             ) from None
     validate_checkpoint(checkpoint)
     return checkpoint
+
+
+def _short_reason(error: Exception) -> str:
+    """First line of a torch load error, without its advice to load untrusted pickles
+    (``weights_only=False``) or to file an issue with PyTorch."""
+    line = next((part.strip() for part in str(error).splitlines() if part.strip()), "")
+    if "weights_only" in line or "file an issue" in line or len(line) > 160:
+        return f"{type(error).__name__}: it holds non-tensor objects or is damaged"
+    return f"{type(error).__name__}: {line}" if line else type(error).__name__
 
 
 def validate_checkpoint(checkpoint: Any) -> None:

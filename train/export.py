@@ -3,7 +3,9 @@
 Each UAV flies its own actor, so every export is per UAV (``--uav k``, or all of them).
 
 ONNX (``--format onnx``): ``actor_uav{k}.onnx`` mapping "observation" (N, obs_dim) float32
-to "action" (N, 3) in [-1, 1], exported with ``torch.onnx.export``.
+to "action" (N, 3) in [-1, 1], exported with ``torch.onnx.export``: one self-contained file
+per UAV (weights stored inside the model, no ``.onnx.data`` beside it), written without the
+exporter's log and deprecation chatter (errors still surface).
 
 C (``--format c``): ``maup_u{k}_actor.h`` and ``maup_u{k}_actor.c``, plain C99 for a
 microcontroller with a floating-point unit: no malloc, no I/O, fixed-size static buffers,
@@ -29,7 +31,11 @@ Accuracy: with round-to-nearest, every weight error is at most s/2. For one inpu
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +50,8 @@ from maup_mj.train.checkpoint import (
 )
 from maup_mj.train.size import index_bytes
 from torch import nn
+
+from maup_mj import atomic  # reliability (issue 12): atomic file output
 
 FORMATS = ("onnx", "c", "policy")
 """'onnx' and 'c' export actors per UAV; 'policy' writes one deployable checkpoint (actors
@@ -184,21 +192,48 @@ def quantisation_error_std(layers: list[QuantisedLayer], obs: np.ndarray) -> np.
 
 
 # --------------------------------------------------------------------- ONNX
+_EXPORTER_LOGGERS = ("torch.onnx", "torch.export", "torch._export", "onnxscript")
+"""Loggers of the ONNX exporter (e.g. "torchvision is not installed. Skipping ..." warnings)."""
+
+
+@contextlib.contextmanager
+def _quiet_onnx_exporter() -> Iterator[None]:
+    """Raise the exporter's loggers to ERROR and drop its Future/Deprecation warnings."""
+    loggers = [logging.getLogger(name) for name in _EXPORTER_LOGGERS]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
+
+
 def export_onnx(member: nn.Sequential, obs_dim: int, path: Path) -> Path:
-    """Write one UAV's actor as ONNX ("observation" (N, obs_dim) -> "action" (N, 3))."""
+    """Write one UAV's actor as one self-contained ONNX file.
+
+    "observation" (N, obs_dim) float32 -> "action" (N, 3); the weights are stored inside the
+    file (``external_data=False``), so copying the one file is enough.
+    """
     member = member.eval()
     example = torch.zeros(2, obs_dim)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.onnx.export(
-        member,
-        (example,),
-        str(path),
-        input_names=["observation"],
-        output_names=["action"],
-        dynamic_shapes=({0: torch.export.Dim("batch")},),
-        dynamo=True,
-        verbose=False,
-    )
+    with _quiet_onnx_exporter():
+        torch.onnx.export(
+            member,
+            (example,),
+            str(path),
+            input_names=["observation"],
+            output_names=["action"],
+            dynamic_shapes=({0: torch.export.Dim("batch")},),
+            dynamo=True,
+            external_data=False,
+            verbose=False,
+        )
     return path
 
 
@@ -477,8 +512,8 @@ def export_c(
     out_dir.mkdir(parents=True, exist_ok=True)
     header_path = out_dir / header_name
     source_path = out_dir / f"{prefix}actor.c"
-    header_path.write_text(C_HEADER.format(**values))
-    source_path.write_text(C_SOURCE.format(**values))
+    atomic.write_text(header_path, C_HEADER.format(**values))  # reliability (issue 12)
+    atomic.write_text(source_path, C_SOURCE.format(**values))  # reliability (issue 12)
     return {
         "uav": uav,
         "header": str(header_path),

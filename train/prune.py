@@ -26,8 +26,6 @@ exactly as sparse; after each pruning step it is re-synchronised to the pruned a
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -42,6 +40,9 @@ from maup_mj.train.maddpg import MADDPG
 from maup_mj.train.networks import Actor
 from maup_mj.train.size import network_bytes
 from torch.nn.utils import prune
+
+from maup_mj.atomic import ensure_folder, write_csv, write_with
+from maup_mj.cli_common import print_json
 
 SCHEDULES = ("oneshot", "gradual")
 SCOPES = ("layer", "global")
@@ -179,6 +180,8 @@ class PruneArgs:
     """show progress bars"""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"--seed {self.seed!r}: the seed must be an integer >= 0")
         if self.schedule not in SCHEDULES:
             raise ValueError(f"schedule = {self.schedule!r}; expected one of {list(SCHEDULES)}")
         if self.scope not in SCOPES:
@@ -336,8 +339,7 @@ def prune_checkpoint(
 def run_sweep(pargs: PruneArgs) -> list[dict[str, Any]]:
     """Prune the checkpoint to every sparsity of ``--sweep``; write CSV, PNG, checkpoints."""
     source = load_checkpoint(pargs.checkpoint)
-    out = Path(pargs.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = ensure_folder(pargs.out, option="--out")
     rows = []
     for sparsity in pargs.sweep_values():
         pruned = prune_checkpoint(source, sparsity, pargs)
@@ -359,10 +361,7 @@ def run_sweep(pargs: PruneArgs) -> list[dict[str, Any]]:
                 "bytes_int8_csr": p["bytes_int8_csr"],
             }
         )
-    with (out / "sweep.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out / "sweep.csv", rows, header=list(rows[0]))
     plot_sweep(
         rows,
         out / "sweep.png",
@@ -424,7 +423,7 @@ def plot_sweep(rows: list[dict[str, Any]], path: Path, title: str = "") -> None:
     right.legend()
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_with(path, lambda temporary: fig.savefig(temporary, dpi=120))
     plt.close(fig)
 
 
@@ -450,21 +449,19 @@ def _run_prune(namespace: argparse.Namespace) -> int:
         raise ValueError("--checkpoint is required")
     if pargs.sweep:
         rows = run_sweep(pargs)
-        print(json.dumps(rows, indent=2))
+        print_json(rows)
         return 0
-    pruned = prune_checkpoint(load_checkpoint(pargs.checkpoint), pargs.sparsity, pargs)
     out = Path(pargs.out)
     if out.suffix != ".pt":
         out = out / f"sparsity_{pargs.sparsity:.2f}.pt"
+    ensure_folder(out.parent, option="--out")  # before the work, not after it
+    pruned = prune_checkpoint(load_checkpoint(pargs.checkpoint), pargs.sparsity, pargs)
     save_checkpoint(out, pruned)
-    print(
-        json.dumps(
-            {
-                "checkpoint": str(out),
-                "pruning": pruned["pruning"],
-                "evaluation": pruned["evaluation"],
-            },
-            indent=2,
-        )
+    print_json(
+        {
+            "checkpoint": str(out),
+            "pruning": pruned["pruning"],
+            "evaluation": pruned["evaluation"],
+        }
     )
     return 0

@@ -38,6 +38,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from maup_mj import atomic
 from maup_mj.distributed.trial import (
     Trial,
     TrialOutcome,
@@ -235,8 +236,7 @@ def _persist(out: Path, trial: Trial, outcome: TrialOutcome, attempts: int) -> T
     folder.mkdir(parents=True)
     for relative, contents in outcome.files.items():
         path = folder / relative
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(contents)
+        atomic.write_bytes(path, contents)
     result = TrialResult(
         trial_id=trial.trial_id,
         key=trial.key,
@@ -251,9 +251,7 @@ def _persist(out: Path, trial: Trial, outcome: TrialOutcome, attempts: int) -> T
         files_left_out=outcome.files_left_out,
     )
     target = folder / (RESULT_FILE if result.ok else FAILURE_FILE)
-    temporary = target.with_suffix(".tmp")
-    temporary.write_text(result.to_json())
-    temporary.replace(target)  # result.json appears complete or not at all
+    atomic.write_text(target, result.to_json())  # result.json appears complete or not at all
     return result
 
 

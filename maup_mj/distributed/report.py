@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from maup_mj import atomic
 from maup_mj.distributed.trial import TrialResult
 
 METRIC_COLUMNS = (
@@ -81,7 +82,7 @@ def write_results_csv(
         *RESOURCE_COLUMNS,
         "error",
     ]
-    with path.open("w", newline="") as handle:
+    with atomic.atomic_open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(header)
         for r in results:
@@ -264,7 +265,7 @@ def _figure(rows: int = 1) -> tuple[Any, Any]:
 
 
 def _save(figure: Any, path: Path) -> Path:
-    figure.savefig(path, dpi=120)
+    atomic.write_with(path, lambda temporary: figure.savefig(temporary, dpi=120))
     return path
 
 
