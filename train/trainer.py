@@ -38,11 +38,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import random
+import secrets
+import shlex
+import shutil
 import time
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -63,7 +66,9 @@ from maup_mj.train.checkpoint import (
 from maup_mj.train.ddpg import LEARNERS
 from maup_mj.train.maddpg import MADDPG, LearnerParams
 
+from maup_mj.atomic import atomic_path, ensure_folder, write_csv, write_json
 from maup_mj.cli_common import SCENARIO_OPTIONS, ScenarioOptions
+from maup_mj.interrupt import Interrupted, StopRequest
 from maup_mj.params import MAUPConfig
 
 DEFAULT_WORLDS = {"kinematic": 16, "mujoco": 8}
@@ -83,8 +88,28 @@ TRAIN_SCALARS = (
     "q_mean",
 )
 """Per-round values written to TensorBoard (train.csv holds these and more)."""
-RESUME_OVERRIDES = ("episodes", "resume", "progress", "tensorboard")
-"""Args a resumed run takes from the command line; all others come from the checkpoint."""
+RESUME_OVERRIDES = (
+    "out",
+    "episodes",
+    "resume",
+    "overwrite",
+    "progress",
+    "tensorboard",
+    "save_replay",
+)
+"""Args a resumed run may take from the command line; all others come from the checkpoint
+(giving one of those with another value than the stored one is an error)."""
+RUN_FILES = (
+    "checkpoints/last.pt",
+    "checkpoints/best.pt",
+    "checkpoints/replay.npz",
+    "train.csv",
+    "eval.csv",
+    "args.json",
+    "summary.json",
+)
+"""Files of a training run in ``--out`` (an existing one is refused without --resume or
+--overwrite; --overwrite deletes these and tensorboard/)."""
 
 
 @dataclass(frozen=True)
@@ -172,8 +197,12 @@ class Args(ScenarioOptions):
     """checkpoint whose networks initialise this run (e.g. pretrain on kinematic, fine-tune on
     mujoco; new observation fields start with zero weights)"""
     resume: bool = False
-    """continue the run in --out from checkpoints/last.pt with its stored arguments (only
-    --episodes, --progress and --tensorboard are taken from this command line)"""
+    """continue the run in --out from checkpoints/last.pt with all its stored arguments,
+    --episodes included; only --out, --episodes, --progress, --tensorboard and --save-replay
+    may be given anew (another stored option with a different value is an error)"""
+    overwrite: bool = False
+    """start afresh in an --out that already holds a run, deleting its checkpoints, logs and
+    tensorboard/ (without it, or --resume, an existing run is refused)"""
     torch_threads: int = 1
     """torch CPU threads (1 is reproducible and fastest for these small networks)"""
     progress: bool = True
@@ -221,6 +250,13 @@ class Args(ScenarioOptions):
             raise ValueError(f"reward_scale = {self.reward_scale!r} must be > 0")
         if self.torch_threads < 1:
             raise ValueError(f"torch_threads = {self.torch_threads!r} must be >= 1")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"--seed {self.seed!r}: the seed must be an integer >= 0")
+        if self.resume and self.overwrite:
+            raise ValueError(
+                "--resume and --overwrite exclude each other: --resume continues the run in "
+                "--out, --overwrite deletes it"
+            )
 
     @property
     def critic_width(self) -> int:
@@ -338,6 +374,7 @@ def run_round(
     updates_per_step: int,
     reward_offset: float,
     reward_scale: float,
+    should_stop: Callable[[], bool] | None = None,
 ) -> RoundStats:
     """Play one synchronised episode in all worlds, storing transitions and learning.
 
@@ -353,6 +390,10 @@ def run_round(
         batch_size: Minibatch size.
         updates_per_step: Updates per slot.
         reward_offset, reward_scale: Reward seen by the learner: (r - offset) * scale.
+        should_stop: Polled before each step; True abandons the round.
+
+    Raises:
+        _RoundAbandoned: ``should_stop()`` returned True.
     """
     obs, state = env.reset(seed=seed)
     shape = (env.n_worlds, env.n_uavs)
@@ -365,6 +406,8 @@ def run_round(
     counts: dict[str, int] = {}
     updates = 0
     while not env.done:
+        if should_stop is not None and should_stop():
+            raise _RoundAbandoned
         active = env.active
         if random_actions:
             actions = rng.uniform(-1.0, 1.0, size=(*shape, env.action_dim))
@@ -563,34 +606,36 @@ def initialise_from(learner: MADDPG, checkpoint: dict[str, Any], env: Any) -> No
 
 
 class CsvLog:
-    """Append rows of scalars to a CSV file, writing the header once."""
+    """Rows of scalars in a CSV file, rewritten atomically (:mod:`maup_mj.atomic`) after
+    each row, so an interrupt or a full disk never leaves a half-written log."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self._columns: list[str] | None = None
+        self._rows: list[dict[str, Any]] = []
         if path.exists() and path.stat().st_size > 0:
-            with path.open() as handle:
-                self._columns = next(csv.reader(handle))
+            with path.open(newline="") as handle:
+                reader = csv.DictReader(handle)
+                self._columns = list(reader.fieldnames or [])
+                self._rows = list(reader)
 
     def drop_after(self, episode: int) -> None:
         """Remove rows logged after ``episode`` (a resumed run repeats them)."""
         if self._columns is None:
             return
-        with self.path.open() as handle:
-            rows = list(csv.DictReader(handle))
-        kept = [row for row in rows if float(row["episode"]) <= episode]
-        with self.path.open("w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=self._columns)
-            writer.writeheader()
-            writer.writerows(kept)
+        self._rows = [row for row in self._rows if float(row["episode"]) <= episode]
+        self._flush()
 
     def write(self, row: dict[str, float | int | str]) -> None:
+        """Append ``row`` (its keys fix the columns of a new file)."""
         if self._columns is None:
             self._columns = list(row)
-            with self.path.open("w", newline="") as handle:
-                csv.writer(handle).writerow(self._columns)
-        with self.path.open("a", newline="") as handle:
-            csv.writer(handle).writerow([row.get(column, "") for column in self._columns])
+        self._rows.append(dict(row))
+        self._flush()
+
+    def _flush(self) -> None:
+        assert self._columns is not None
+        write_csv(self.path, self._rows, header=self._columns)
 
 
 class _NoWriter:
@@ -603,23 +648,55 @@ class _NoWriter:
         pass
 
 
-def _save_replay(path: Path, buffer: ReplayBuffer) -> None:
+class _RoundAbandoned(Exception):
+    """A stop was requested in the middle of a training round."""
+
+
+def _save_replay(path: Path, buffer: ReplayBuffer, round_id: str) -> None:
     n = len(buffer)
     arrays = {name: getattr(buffer, name)[:n] for name in _REPLAY_FIELDS}
-    np.savez(path, position=buffer.position, **arrays)
+    with atomic_path(path) as temporary:
+        np.savez(temporary, position=buffer.position, round_id=np.array(round_id), **arrays)
 
 
-def _load_replay(path: Path, buffer: ReplayBuffer) -> None:
-    with np.load(path) as data:
-        n = data["obs"].shape[0]
-        if n > buffer.capacity:
-            raise ValueError(
-                f"{path} holds {n} transitions, more than buffer_size = {buffer.capacity}"
-            )
-        for name in _REPLAY_FIELDS:
-            getattr(buffer, name)[:n] = data[name]
-        buffer.size = n
-        buffer.position = int(data["position"])
+def _round_of(round_id: str) -> str:
+    return round_id.rsplit("/", 1)[-1]
+
+
+def _load_replay(path: Path, buffer: ReplayBuffer, round_id: str | None) -> None:
+    """Fill ``buffer`` from ``path``, checking it was written with the checkpoint whose
+    ``progress["replay_round_id"]`` is ``round_id`` (None: a checkpoint from before ids).
+
+    Raises:
+        ValueError: unreadable or malformed file, or a replay of another round.
+    """
+    fix = "delete it and resume with --no-save-replay (continues, but not bit-exactly)"
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            stored_id = str(data["round_id"]) if "round_id" in data.files else None
+            if round_id is not None and stored_id != round_id:
+                raise ValueError(
+                    f"replay {str(path)!r} belongs to round "
+                    f"{_round_of(stored_id) if stored_id else '(unknown)'}, checkpoint "
+                    f"last.pt to round {_round_of(round_id)}: they were not written together; "
+                    f"{fix}"
+                )
+            n = data["obs"].shape[0]
+            if n > buffer.capacity:
+                raise ValueError(
+                    f"{path} holds {n} transitions, more than buffer_size = {buffer.capacity}"
+                )
+            for name in _REPLAY_FIELDS:
+                getattr(buffer, name)[:n] = data[name]
+            buffer.size = n
+            buffer.position = int(data["position"])
+    except ValueError:
+        raise
+    except Exception as error:  # zipfile, pickle and shape errors of a damaged file
+        raise ValueError(
+            f"replay {str(path)!r} is not a readable replay file "
+            f"({type(error).__name__}: {error}); {fix}"
+        ) from None
 
 
 _REPLAY_FIELDS = (
@@ -635,26 +712,93 @@ _REPLAY_FIELDS = (
 )
 
 
-# --------------------------------------------------------------------- the training run
-def train(args: Args) -> dict[str, Any]:
-    """Run a training job (module docstring); returns a summary dict.
+def resumed_args(args: Args, stored: dict[str, Any], explicit: set[str]) -> Args:
+    """The arguments of a resumed run: the stored ones, with the :data:`RESUME_OVERRIDES`
+    given in ``explicit`` taken from ``args``.
 
     Raises:
-        ValueError: bad arguments, a missing or incompatible ``init_from`` / resume checkpoint.
+        ValueError: an option in ``explicit`` outside the overrides differs from its stored
+            value (naming the option, both values and the fix).
+    """
+    known = {f.name for f in fields(Args)}
+    stored = {k: v for k, v in stored.items() if k in known}
+    for name in sorted(explicit & known):
+        if name in RESUME_OVERRIDES or name not in stored:
+            continue
+        if getattr(args, name) != stored[name]:
+            flag = "--" + name.replace("_", "-")
+            raise ValueError(
+                f"--resume: {flag} {getattr(args, name)!r} differs from this run's stored "
+                f"{stored[name]!r}; a resumed run keeps its options: drop {flag}, or start a "
+                "new run (--overwrite or another --out)"
+            )
+    taken = {"out", "resume"} | (explicit & set(RESUME_OVERRIDES))
+    return replace(Args(**stored), **{k: getattr(args, k) for k in taken})
+
+
+def explicit_fields(args: Args) -> set[str]:
+    """Fields of ``args`` that differ from the :class:`Args` defaults (what an API caller
+    chose; the command line passes the options actually given instead)."""
+    defaults = Args()
+    return {f.name for f in fields(Args) if getattr(args, f.name) != getattr(defaults, f.name)}
+
+
+def _prepare_out(out: Path, args: Args) -> None:
+    """Create ``out``; refuse an existing run unless resuming; clear it for --overwrite.
+
+    Raises:
+        ValueError: ``out`` holds a run and neither --resume nor --overwrite was given.
+        OSError: ``out`` cannot be created (names --out).
+    """
+    existing = [name for name in RUN_FILES if (out / name).exists()]
+    if existing and not (args.resume or args.overwrite):
+        raise ValueError(
+            f"--out {str(out)!r} already holds a training run ({', '.join(existing)}); "
+            "pass --resume to continue it, --overwrite to replace it, or choose another --out"
+        )
+    ensure_folder(out, option="--out")
+    ensure_folder(out / "checkpoints", option="--out")
+    if args.overwrite:
+        for name in existing:
+            (out / name).unlink()
+        if (out / "tensorboard").is_dir():
+            shutil.rmtree(out / "tensorboard")
+
+
+# --------------------------------------------------------------------- the training run
+def train(args: Args, *, explicit: set[str] | None = None) -> dict[str, Any]:
+    """Run a training job (module docstring); returns a summary dict.
+
+    Args:
+        args: The run's arguments.
+        explicit: With ``args.resume``, the options the user gave (the command line passes
+            them); None: the fields that differ from the :class:`Args` defaults.
+
+    Raises:
+        ValueError: bad arguments, an existing run in ``out`` without ``resume`` /
+            ``overwrite``, a missing or incompatible ``init_from`` / resume checkpoint, a
+            replay that does not belong to the resume checkpoint.
+        Interrupted: SIGINT or SIGTERM; ``checkpoints/last.pt`` was written first (the
+            exception's ``detail`` says how to resume).
     """
     from maup_mj.task import BatchedMAUPEnv
 
     out = Path(args.out)
     last_path = out / "checkpoints" / "last.pt"
+    replay_path = last_path.with_name("replay.npz")
     resumed: dict[str, Any] | None = None
     if args.resume:
         if not last_path.is_file():
-            raise ValueError(f"--resume: no checkpoint {str(last_path)!r} to resume from")
+            raise ValueError(
+                f"--resume: no checkpoint {str(last_path)!r} to resume from; drop --resume "
+                "to start a new run"
+            )
         resumed = load_checkpoint(last_path)
         if "learner" not in resumed or "progress" not in resumed or "rng" not in resumed:
             raise ValueError(f"{last_path} is not a resumable training checkpoint")
-        stored = {k: v for k, v in resumed["args"].items() if k not in RESUME_OVERRIDES}
-        args = replace(Args(**stored), **{k: getattr(args, k) for k in RESUME_OVERRIDES})
+        given = explicit_fields(args) if explicit is None else set(explicit)
+        args = resumed_args(args, resumed["args"], given)
+    _prepare_out(out, args)
 
     # ---- seeding
     rng = seed_everything(args.seed, args.torch_threads)
@@ -670,20 +814,35 @@ def train(args: Args) -> dict[str, Any]:
     rounds_total = math.ceil(args.episodes / env.n_worlds)
     start_round = 0
     best: dict[str, Any] | None = None
+    run_id = secrets.token_hex(8)
     if resumed is not None:
+        done = int(resumed["progress"]["episodes"])
+        if args.episodes < done:
+            raise ValueError(
+                f"--episodes {args.episodes} is fewer than the {done} episodes this run has "
+                "already trained; give a larger --episodes (or none: the stored target "
+                f"{resumed['args'].get('episodes')})"
+            )
         learner.load_state_dict(resumed["learner"])
         rng.bit_generator.state = resumed["rng"]["numpy"]
         torch.set_rng_state(resumed["rng"]["torch"])
         start_round = int(resumed["progress"]["rounds"])
         best = resumed["progress"].get("best")
-        replay_path = last_path.with_name("replay.npz")
-        if replay_path.is_file():
-            _load_replay(replay_path, buffer)
+        run_id = resumed["progress"].get("run_id", run_id)
+        round_id = resumed["progress"].get("replay_round_id")
+        if args.save_replay:
+            if replay_path.is_file():
+                _load_replay(replay_path, buffer, round_id)
+            elif round_id is not None:
+                raise ValueError(
+                    f"--resume: {str(replay_path)!r} is missing but {str(last_path)!r} was "
+                    "saved with it; restore it, or resume with --no-save-replay (continues, "
+                    "but not bit-exactly)"
+                )
     elif args.init_from is not None:
         initialise_from(learner, load_checkpoint(args.init_from), env)
 
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "args.json").write_text(json.dumps(asdict(args), indent=2) + "\n")
+    write_json(out / "args.json", asdict(args))
     train_log = CsvLog(out / "train.csv")
     eval_log = CsvLog(out / "eval.csv")
     if resumed is not None:
@@ -708,98 +867,131 @@ def train(args: Args) -> dict[str, Any]:
     started = time.perf_counter()
     wall_before = float(resumed["progress"].get("wall_s", 0.0)) if resumed else 0.0
 
-    def progress_state(rounds: int) -> dict[str, Any]:
-        return {
+    def progress_state(rounds: int, replay_round_id: str | None = None) -> dict[str, Any]:
+        state = {
             "rounds": rounds,
             "episodes": rounds * env.n_worlds,
             "updates": learner.n_updates,
             "wall_s": wall_before + time.perf_counter() - started,
             "best": best,
+            "run_id": run_id,
         }
+        if replay_round_id is not None:
+            state["replay_round_id"] = replay_round_id
+        return state
 
     def write_last(rounds: int) -> None:
+        # The replay first, then the checkpoint naming it: both renamed into place whole.
+        round_id = f"{run_id}/{rounds}" if args.save_replay else None
+        if round_id is not None:
+            _save_replay(replay_path, buffer, round_id)
         checkpoint = make_checkpoint(
-            learner, config, env, args, progress=progress_state(rounds), rng=rng
+            learner, config, env, args, progress=progress_state(rounds, round_id), rng=rng
         )
         save_checkpoint(last_path, checkpoint)
-        if args.save_replay:
-            _save_replay(last_path.with_name("replay.npz"), buffer)
 
     # ---- rounds of B synchronised episodes
     last_eval: dict[str, Any] | None = None
-    for round_index in range(start_round, rounds_total):
-        episodes_before = round_index * env.n_worlds
-        warming_up = episodes_before < args.warmup_episodes
-        noise = exploration_std(args, episodes_before)
-        stats = run_round(
-            env,
-            learner,
-            buffer,
-            rng,
-            seed=round_seed(args.seed, round_index),
-            noise_std=noise,
-            random_actions=warming_up and args.init_from is None,
-            learn=not warming_up,
-            batch_size=args.batch_size,
-            updates_per_step=args.updates_per_step,
-            reward_offset=args.reward_offset,
-            reward_scale=args.reward_scale,
-        )
-        episodes = episodes_before + env.n_worlds
-        row: dict[str, Any] = {
-            "episode": episodes,
-            "round": round_index + 1,
-            "updates": learner.n_updates,
-            "wall_s": round(wall_before + time.perf_counter() - started, 3),
-            "noise_std": round(noise, 5),
-            "energy_j": float(stats.energy_j.mean()),
-            "ratio": float(stats.energy_j.mean() / bound_j),
-            "out_of_area": stats.out_of_area,
-            "return": float(stats.returns.sum(axis=1).mean()),
-            "distance_m": stats.mean_distance_m,
-            "slots_flown": stats.mean_slots,
-            **{
-                key: stats.metrics.get(key, float("nan"))
-                for key in ("critic_loss", "actor_loss", "q_mean", "target_mean")
-            },
-        }
-        train_log.write(row)
-        for key in TRAIN_SCALARS:
-            if not (isinstance(row[key], float) and math.isnan(row[key])):
-                writer.add_scalar(f"train/{key}", row[key], episodes)
-        bar.update(env.n_worlds)
-        bar.set_postfix(ratio=f"{row['ratio']:.4f}", out=stats.out_of_area, noise=f"{noise:.3f}")
-
-        final = round_index == rounds_total - 1
-        if crossed(args.eval_every, episodes_before, episodes) or final:
-            result = evaluate_actor(
-                learner, config, args.backend, args.eval_episodes, eval_seed(args.seed), name
-            )
-            keys = ("energy_j", "ratio", "ratio_per_slot", "out_of_area", "slots_flown")
-            last_eval = {k: result[k] for k in keys if k in result}
-            last_eval["episode"] = episodes
-            eval_log.write(last_eval)
-            for key in ("energy_j", "ratio", "out_of_area"):
-                writer.add_scalar(f"eval/{key}", last_eval[key], episodes)
-            if best is None or (last_eval["out_of_area"], last_eval["ratio"]) < (
-                best["out_of_area"],
-                best["ratio"],
-            ):
-                best = dict(last_eval)
-                checkpoint = make_checkpoint(
-                    learner,
-                    config,
-                    env,
-                    args,
-                    progress=progress_state(round_index + 1),
-                    extra={"evaluation": last_eval},
+    completed = start_round
+    try:
+        with StopRequest() as stop:
+            for round_index in range(start_round, rounds_total):
+                if stop.requested():
+                    break
+                episodes_before = round_index * env.n_worlds
+                warming_up = episodes_before < args.warmup_episodes
+                noise = exploration_std(args, episodes_before)
+                try:
+                    stats = run_round(
+                        env,
+                        learner,
+                        buffer,
+                        rng,
+                        seed=round_seed(args.seed, round_index),
+                        noise_std=noise,
+                        random_actions=warming_up and args.init_from is None,
+                        learn=not warming_up,
+                        batch_size=args.batch_size,
+                        updates_per_step=args.updates_per_step,
+                        reward_offset=args.reward_offset,
+                        reward_scale=args.reward_scale,
+                        should_stop=stop.requested,
+                    )
+                except _RoundAbandoned:
+                    break
+                episodes = episodes_before + env.n_worlds
+                row: dict[str, Any] = {
+                    "episode": episodes,
+                    "round": round_index + 1,
+                    "updates": learner.n_updates,
+                    "wall_s": round(wall_before + time.perf_counter() - started, 3),
+                    "noise_std": round(noise, 5),
+                    "energy_j": float(stats.energy_j.mean()),
+                    "ratio": float(stats.energy_j.mean() / bound_j),
+                    "out_of_area": stats.out_of_area,
+                    "return": float(stats.returns.sum(axis=1).mean()),
+                    "distance_m": stats.mean_distance_m,
+                    "slots_flown": stats.mean_slots,
+                    # empty until the learner has made an update
+                    **{
+                        key: stats.metrics.get(key, "")
+                        for key in ("critic_loss", "actor_loss", "q_mean", "target_mean")
+                    },
+                }
+                train_log.write(row)
+                for key in TRAIN_SCALARS:
+                    if isinstance(row[key], int | float):
+                        writer.add_scalar(f"train/{key}", row[key], episodes)
+                bar.update(env.n_worlds)
+                bar.set_postfix(
+                    ratio=f"{row['ratio']:.4f}", out=stats.out_of_area, noise=f"{noise:.3f}"
                 )
-                save_checkpoint(out / "checkpoints" / "best.pt", checkpoint)
-        if crossed(args.checkpoint_every, episodes_before, episodes) or final:
-            write_last(round_index + 1)
-    bar.close()
-    writer.close()
-    env.close()
+
+                final = round_index == rounds_total - 1
+                if crossed(args.eval_every, episodes_before, episodes) or final:
+                    result = evaluate_actor(
+                        learner,
+                        config,
+                        args.backend,
+                        args.eval_episodes,
+                        eval_seed(args.seed),
+                        name,
+                    )
+                    keys = ("energy_j", "ratio", "ratio_per_slot", "out_of_area", "slots_flown")
+                    last_eval = {k: result[k] for k in keys if k in result}
+                    last_eval["episode"] = episodes
+                    eval_log.write(last_eval)
+                    for key in ("energy_j", "ratio", "out_of_area"):
+                        writer.add_scalar(f"eval/{key}", last_eval[key], episodes)
+                    if best is None or (last_eval["out_of_area"], last_eval["ratio"]) < (
+                        best["out_of_area"],
+                        best["ratio"],
+                    ):
+                        best = dict(last_eval)
+                        checkpoint = make_checkpoint(
+                            learner,
+                            config,
+                            env,
+                            args,
+                            progress=progress_state(round_index + 1),
+                            extra={"evaluation": last_eval},
+                        )
+                        save_checkpoint(out / "checkpoints" / "best.pt", checkpoint)
+                completed = round_index + 1
+                if crossed(args.checkpoint_every, episodes_before, episodes) or final:
+                    write_last(completed)
+            if stop.requested():
+                write_last(completed)
+                raise Interrupted(
+                    stop.signal_name or "SIGINT",
+                    f"stopped after {completed * env.n_worlds} of "
+                    f"{rounds_total * env.n_worlds} episodes; checkpoint {str(last_path)!r} "
+                    f"written; resume with: maup-mj train --out {shlex.quote(str(out))} --resume",
+                )
+    finally:
+        bar.close()
+        writer.close()
+        env.close()
     summary = {
         "out": str(out),
         "episodes": rounds_total * env.n_worlds,
@@ -810,7 +1002,7 @@ def train(args: Args) -> dict[str, Any]:
         "best_eval": best,
         "checkpoint": str(last_path),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     return summary
 
 
@@ -835,6 +1027,9 @@ def add_train_command(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_train(namespace: argparse.Namespace) -> int:
-    summary = train(dataclass_from_namespace(Args, namespace))
-    print(json.dumps(summary, indent=2))
+    from maup_mj.cli_common import print_json
+
+    explicit = getattr(namespace, "explicit_options", None)
+    summary = train(dataclass_from_namespace(Args, namespace), explicit=explicit)
+    print_json(summary)
     return 0
