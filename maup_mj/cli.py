@@ -7,6 +7,8 @@ Each subcommand lives next to the code it drives and registers itself through an
 from __future__ import annotations
 
 import argparse
+import copy
+import errno
 import importlib
 import sys
 import time
@@ -14,11 +16,16 @@ from collections.abc import Sequence
 
 from maup_mj.cli_common import (
     add_energy_model_argument,
+    add_physics_arguments,
     add_scenario_arguments,
     config_from_args,
     energy_model_kwargs,
+    physics_kwargs,
     print_json,
+    seed_argument,
 )
+from maup_mj.interrupt import EXIT_INTERRUPTED, install_terminate_handler
+from maup_mj.mujoco_import import import_mujoco
 from maup_mj.registry import load_policy, policy_names
 
 _COMMANDS: tuple[tuple[str, str], ...] = (
@@ -57,7 +64,10 @@ def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
         "--episodes", type=int, default=1, help="episodes to evaluate (default %(default)s)"
     )
     parser.add_argument(
-        "--seed", type=int, default=0, help="seed of start positions and policy noise"
+        "--seed",
+        type=seed_argument,
+        default=0,
+        help="seed (>= 0) of start positions and policy noise",
     )
     parser.add_argument(
         "--json", action="store_true", help="print one JSON object instead of a table"
@@ -69,13 +79,14 @@ def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
     )
     add_scenario_arguments(parser)
     add_energy_model_argument(parser)
+    add_physics_arguments(parser)
     parser.set_defaults(func=_run_eval)
 
 
 def _run_eval(args: argparse.Namespace) -> int:
     config = config_from_args(args, policy=args.policy)
     policy = load_policy(args.policy, config)
-    backend_kwargs = energy_model_kwargs(args, config)
+    backend_kwargs = {**energy_model_kwargs(args, config), **physics_kwargs(args)}
     from maup_mj.evaluation import evaluate, traffic_monitor
 
     started = time.perf_counter()
@@ -110,6 +121,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="maup-mj",
         description="Physics-grounded MuJoCo quadrotor swarm for energy-efficient UAV traffic monitoring.",
     )
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of every error (also accepted after the command)",
+    )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_eval_command(subparsers)
     for module_name, function_name in _COMMANDS:
@@ -118,14 +134,100 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def explicit_options(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[str]:
+    """Destinations of the options actually given in ``argv`` (not their defaults).
+
+    ``maup-mj train --resume`` takes every option the user did not give from the run's
+    checkpoint, so it needs to know which ones were given.
+    """
+    quiet = copy.deepcopy(parser)
+    parsers = [quiet]
+    while parsers:
+        current = parsers.pop()
+        current._defaults.clear()
+        for action in current._actions:
+            action.default = argparse.SUPPRESS
+            if isinstance(action, argparse._SubParsersAction):
+                parsers.extend(action.choices.values())
+    given = vars(quiet.parse_args(list(argv)))
+    return set(given) - {"command", "debug"}
+
+
+def describe_error(error: BaseException) -> str | None:
+    """One line for a user or environment error (input, file system, GL, overflow), or
+    None for anything else (a bug: the CLI shows its traceback)."""
+    if isinstance(error, ValueError | OverflowError):
+        text = str(error)
+        if isinstance(error, OverflowError):
+            text = f"a value is too large for the computation ({text}); use smaller inputs"
+        return text
+    if isinstance(error, OSError):
+        return describe_os_error(error)
+    if _is_gl_error(error):
+        text = str(error)
+        if "MUJOCO_GL" not in text:
+            text += " (set MUJOCO_GL to egl or osmesa, or unset it to probe both)"
+        return text
+    return None
+
+
+def _is_gl_error(error: BaseException) -> bool:
+    if type(error).__name__ == "GLBackendError":
+        return True
+    keys = ("MUJOCO_GL", "OpenGL", "EGL", "OSMesa", "PYOPENGL")
+    return isinstance(error, RuntimeError | ImportError) and any(k in str(error) for k in keys)
+
+
+def describe_os_error(error: OSError) -> str:
+    """One line naming the file, what went wrong and the fix."""
+    name = error.filename
+    where = f" {str(name)!r}" if name is not None else ""
+    reason = error.strerror or str(error)
+    if error.errno == errno.ENOSPC:
+        return (
+            f"no space left on the device writing{where}; free space or choose another output "
+            "folder (files written before are unchanged)"
+        )
+    if error.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return f"{reason}:{where}; choose an output path you can write to"
+    if error.errno == errno.ENOTDIR and name is not None:
+        return f"{reason}:{where} (a part of that path is a file); choose another path"
+    if error.errno == errno.ENOENT and name is not None:
+        return f"{reason}:{where}; check the path"
+    return f"{reason}{':' + where if where else ''}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``maup-mj`` console script."""
+    """Entry point of the ``maup-mj`` console script.
+
+    Errors of the user or the environment (bad inputs, unwritable or full disks, damaged
+    files, a missing OpenGL backend, overflow) print one line and exit 2; SIGINT and
+    SIGTERM exit 130; other exceptions are bugs and show their traceback (``--debug``
+    shows it for every error).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [item for item in argv if item != "--debug"]
+    import_mujoco()
+    install_terminate_handler()
     parser = build_parser()
     args = parser.parse_args(argv)
+    command = f"maup-mj {args.command}"
     try:
+        args.explicit_options = explicit_options(parser, argv)
         return int(args.func(args) or 0)
-    except ValueError as error:
-        print(f"maup-mj {args.command}: error: {error}", file=sys.stderr)
+    except KeyboardInterrupt as error:
+        if debug:
+            raise
+        name = getattr(error, "signal_name", "SIGINT")
+        detail = getattr(error, "detail", "") or "outputs written before are unchanged"
+        print(f"{command}: interrupted by {name}; {detail}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as error:
+        message = describe_error(error)
+        if debug or message is None:
+            raise
+        print(f"{command}: error: {message}", file=sys.stderr)
         return 2
 
 

@@ -223,6 +223,8 @@ def _seeds(value: Any, where: str) -> list[int]:
         raise ValueError(f"{where} = {value!r} must be a non-empty list of integers")
     if len(set(value)) != len(value):
         raise ValueError(f"{where} = {value!r} lists a seed twice")
+    if any(seed < 0 for seed in value):
+        raise ValueError(f"{where} = {value!r}: seeds must be integers >= 0")
     return value
 
 
