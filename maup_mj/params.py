@@ -17,6 +17,7 @@ Two named power-parameter sets are shipped (see DESIGN.md section 1):
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields, replace
 from typing import Literal
 
@@ -56,6 +57,37 @@ def _check_range(
         raise ValueError(
             f"{owner}.{name} = {value!r} is outside the valid range {bracket}{lo}, {hi}]"
         )
+
+
+POWER_UPPER_BOUNDS: dict[str, float] = {
+    "blade_profile_power_w": 1e8,
+    "induced_power_w": 1e8,
+    "mean_induced_velocity_mps": 100.0,
+    "fuselage_drag_ratio": 10.0,
+    "air_density_kgpm3": 2.0,
+    "rotor_disc_area_m2": 1e3,
+    "tip_speed_mps": 343.0,
+    "weight_n": 1e6,
+}
+"""Upper bounds of :class:`PowerParams` fields, with their reasons: powers 100 MW (the
+largest helicopter, the Mi-26, installs about 17 MW); induced velocity 100 m/s (about 17 m/s
+at that helicopter's disc loading); fuselage drag ratio d0 10 (0.3-0.6 for real airframes);
+air density 2 kg/m^3 (1.225 at sea level, about 1.66 in air at -60 degC); disc area
+1,000 m^2 (Mi-26: 804 m^2); tip speed 343 m/s (the speed of sound at 20 degC: rotor tips
+stay subsonic); weight 1 MN (Mi-26 maximum take-off: 0.55 MN). They keep eq. 4 and the slot
+energies finite for every accepted input."""
+
+MAX_SLOT_S = 600.0
+"""Longest slot tau [s]: 10 minutes, about half the endurance of a small multirotor (so a
+single slot could never be flown on one battery beyond it), and the MuJoCo backend flies a
+slot in one compiled call that SIGINT cannot interrupt (with 1e6 s it ran over 10 minutes)."""
+MAX_AREA_SIDE_M = 100_000.0
+"""Largest area side S [m]: 100 km, where the default link of :class:`CommParams` (2.4 GHz,
+0.1 W, free space) is received 20 dB below the noise, and single-precision positions (as
+rendered) are resolved only to about 1 cm."""
+MAX_ALTITUDE_M = 10_000.0
+"""Highest flight altitude H [m]: the air density is a sea-level constant in eq. 4, which
+is off by a factor of three at 10 km."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +134,10 @@ class PowerParams:
         ):
             _check_range(owner, name, getattr(self, name), 0.0, None, low_open=True)
         _check_range(owner, "fuselage_drag_ratio", self.fuselage_drag_ratio, 0.0, None)
+        # Upper bounds: any rotorcraft lies far inside them, and energies stay finite.
+        for name, high in POWER_UPPER_BOUNDS.items():
+            open_low = name != "fuselage_drag_ratio"
+            _check_range(owner, name, getattr(self, name), 0.0, high, low_open=open_low)
         _check_range(owner, "rotor_solidity", self.rotor_solidity, 0.0, 1.0, low_open=True)
         _check_range(owner, "induced_power_factor", self.induced_power_factor, 1.0, 2.0)
 
@@ -213,13 +249,17 @@ class ScenarioParams:
 
     def __post_init__(self) -> None:
         owner = "ScenarioParams"
-        _check_range(owner, "area_side_m", self.area_side_m, 0.0, None, low_open=True)
+        _check_range(owner, "area_side_m", self.area_side_m, 0.0, MAX_AREA_SIDE_M, low_open=True)
+        for name in ("n_uavs", "n_slots"):  # NumPy integers (np.int64(3)) become int
+            value = getattr(self, name)
+            if isinstance(value, numbers.Integral) and not isinstance(value, bool | int):
+                object.__setattr__(self, name, int(value))
         if not isinstance(self.n_uavs, int) or isinstance(self.n_uavs, bool) or self.n_uavs < 1:
             raise ValueError(f"{owner}.n_uavs = {self.n_uavs!r} must be an integer >= 1")
         if not isinstance(self.n_slots, int) or isinstance(self.n_slots, bool) or self.n_slots < 1:
             raise ValueError(f"{owner}.n_slots = {self.n_slots!r} must be an integer >= 1")
-        _check_range(owner, "altitude_m", self.altitude_m, 0.0, None, low_open=True)
-        _check_range(owner, "slot_s", self.slot_s, 0.0, None, low_open=True)
+        _check_range(owner, "altitude_m", self.altitude_m, 0.0, MAX_ALTITUDE_M, low_open=True)
+        _check_range(owner, "slot_s", self.slot_s, 0.0, MAX_SLOT_S, low_open=True)
         _check_range(owner, "max_distance_m", self.max_distance_m, 0.0, self.area_side_m)
         _check_range(owner, "speed_mps", self.speed_mps, 0.0, 100.0, low_open=True)
         _check_range(owner, "out_of_area_penalty", self.out_of_area_penalty, None, 0.0)

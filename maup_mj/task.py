@@ -42,6 +42,8 @@ from maup_mj.actions import ACTION_DIM, OUT_OF_RANGE_MODES, displacement_m, vali
 from maup_mj.backend import SlotBackend
 from maup_mj.comms import link_distance_m, received_power_w, shannon_rate_bps, sinr
 from maup_mj.energy import energy_lower_bound_j
+from maup_mj.finite import check_step
+from maup_mj.limits import check_backend_limits
 from maup_mj.params import MAUPConfig
 
 BACKEND_NAMES = ("kinematic", "mujoco")
@@ -131,6 +133,7 @@ class BatchedMAUPEnv:
         self.config = config or MAUPConfig()
         scenario = self.config.scenario
         self.backend_name = backend
+        check_backend_limits(self.config, backend, backend_kwargs)  # speed, wind (issue 12)
         self.backend = make_backend(backend, self.config, n_worlds, **(backend_kwargs or {}))
         self.monitor = monitor
         self.n_worlds = n_worlds
@@ -344,7 +347,10 @@ class BatchedMAUPEnv:
         info["reward_energy"] = reward_energy
         info["reward_boundary"] = reward_boundary
         reward = reward_energy + reward_boundary
-        return self._observe(), self._state(), reward, terminated, truncated, info
+        observations = self._observe()
+        # No NaN / inf leaves the task (issue 12): name the step, world and UAV.
+        check_step(self._slot, {"energy_j": energy, "reward": reward, "observation": observations})
+        return observations, self._state(), reward, terminated, truncated, info
 
     def close(self) -> None:
         """Release backend resources."""
