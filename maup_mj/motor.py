@@ -1,0 +1,435 @@
+"""Brushless DC motor, ESC speed loop and battery draw of one rotor, as numba kernels.
+
+The rotor speed Omega is the state. Per rotor, in SI units (docs/motor.md has the derivation,
+the constants with their sources and the comparison with a manufacturer bench table):
+
+* torque constant ``K_t = 60 / (2 pi Kv)`` [N m/A], equal to the back-EMF constant ``K_e``
+  [V s/rad];
+* average-value motor equation with the inductance neglected (electrical time constant
+  L/R ~ 0.3 ms, well below the 2 ms step): terminal voltage ``V_m = K_e Omega + R I``;
+* ESC: a PWM bridge, ``V_m = d V_bus`` with duty ``d`` in [0, 1], run as a closed-loop speed
+  controller. It feeds the no-load current forward and adds a proportional speed term,
+  ``I = I0 + K_p (Omega_cmd - Omega)``, limited to ``|I| <= I_max`` and to the currents the
+  duty range can drive (``0 <= d <= 1``). ``K_p = J / (K_t tau_s)`` gives the small-signal
+  speed-loop time constant ``tau_s``. Without an integrator the speed droops by
+  ``Q / (K_t K_p)`` under a load torque ``Q`` (:func:`speed_droop`);
+* rotor: ``J dOmega/dt = K_t (I - I0) - Q_load``. The current depends on the speed the step
+  ends at (backward Euler, solved exactly over the piecewise-affine current law), so the step
+  is stable and monotone (no overshoot) for any ``dt``; only the no-load loss torque
+  ``K_t I0`` and the load torque are taken at the start of the step;
+* battery: the bus draws ``I_bat = d I / eta_esc`` while motoring. With negative (braking)
+  phase current the motor generates; the ESC returns ``eta_esc`` of that power to the battery
+  only if ``regenerative`` is set, otherwise the battery current is clipped to zero and the
+  braking energy is dissipated in the bridge and the windings.
+
+Kernels take the parameters as one float64 array built by :func:`pack_motor_params` (or
+:meth:`MotorParams.packed`); its layout is given by the ``P_*`` index constants. Scalar floats
+in and out, so the kernels compile into a caller's njit loop.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+DEFAULT_MOTOR_FILE = DATA_DIR / "motor_tmotor_mn4014_kv400.json"
+"""T-Motor MN4014 KV400 on 6S, each constant with its source."""
+
+RPM_PER_RADPS = 60.0 / (2.0 * math.pi)
+
+FRICTION_RAMP_RADPS = 1.0
+"""Speed [rad/s] below which the no-load loss torque ``K_t I0`` (and its feedforward) fades
+linearly to zero, so a stopped rotor commanded to zero neither turns backwards nor draws
+current. Far below any flight speed (hover ~500 rad/s)."""
+
+# --- Packed parameter layout (float64 array of length N_MOTOR_PARAMS) ------------------------
+P_TORQUE_CONSTANT = 0  # K_t = K_e [N m/A] = [V s/rad]
+P_RESISTANCE = 1  # winding resistance R [ohm]
+P_NO_LOAD_CURRENT = 2  # I0 [A]
+P_INERTIA = 3  # rotor + propeller moment of inertia J [kg m^2]
+P_ESC_EFFICIENCY = 4  # eta_esc [-]
+P_BUS_VOLTAGE = 5  # nominal battery voltage V_bus [V]
+P_MAX_CURRENT = 6  # phase-current limit I_max [A]
+P_SPEED_GAIN = 7  # K_p [A/(rad/s)]
+P_ACTIVE_BRAKING = 8  # 1.0: negative phase current allowed, 0.0: freewheel only
+P_REGENERATIVE = 9  # 1.0: braking power returned to the battery, 0.0: clipped to zero
+N_MOTOR_PARAMS = 10
+
+MOTOR_PARAM_NAMES: tuple[str, ...] = (
+    "torque_constant_nm_per_a",
+    "winding_resistance_ohm",
+    "no_load_current_a",
+    "rotor_inertia_kgm2",
+    "esc_efficiency",
+    "bus_voltage_v",
+    "max_current_a",
+    "speed_gain_a_per_radps",
+    "active_braking",
+    "regenerative",
+)
+"""Name of each slot of the packed array, in index order (for logging and debugging)."""
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Motor, ESC and battery constants of one rotor (identical for the four rotors).
+
+    Every number has a source or a derivation in ``sources`` (keyed by field name), loaded
+    with the values by :func:`load_motor_params`.
+
+    Attributes:
+        name: Label of the parameter set.
+        kv_rpm_per_v: Speed constant Kv [rpm/V].
+        winding_resistance_ohm: Phase-equivalent winding resistance R [ohm] (the
+            manufacturer's "internal resistance").
+        no_load_current_a: No-load (idle) current I0 [A], modelled as a constant loss
+            torque ``K_t I0`` at every speed above :data:`FRICTION_RAMP_RADPS`.
+        no_load_voltage_v: Voltage at which I0 was measured [V] (informational).
+        rotor_inertia_kgm2: Moment of inertia of bell, shaft and propeller about the
+            rotor axis, J [kg m^2].
+        esc_efficiency: ESC efficiency eta_esc in (0, 1] [-].
+        cells_in_series: Number of LiPo cells in series [-].
+        cell_voltage_v: Nominal voltage per cell [V].
+        max_current_a: Phase-current limit of motor and ESC, I_max [A].
+        speed_loop_time_constant_s: Small-signal time constant of the ESC speed loop,
+            tau_s [s].
+        active_braking: If True the ESC may drive negative (braking) phase current, down to
+            ``-I_max``; if False it only freewheels (current >= 0).
+        regenerative: If True, braking power (times eta_esc) is returned to the battery;
+            if False the battery current is clipped to zero while braking.
+        sources: Source or derivation of each numeric field, keyed by field name.
+    """
+
+    name: str
+    kv_rpm_per_v: float
+    winding_resistance_ohm: float
+    no_load_current_a: float
+    no_load_voltage_v: float
+    rotor_inertia_kgm2: float
+    esc_efficiency: float
+    cells_in_series: int
+    cell_voltage_v: float
+    max_current_a: float
+    speed_loop_time_constant_s: float
+    active_braking: bool = True
+    regenerative: bool = False
+    sources: dict[str, str] = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        _require_positive("kv_rpm_per_v", self.kv_rpm_per_v, "rpm/V")
+        _require_positive("winding_resistance_ohm", self.winding_resistance_ohm, "ohm")
+        _require_finite("no_load_current_a", self.no_load_current_a)
+        if self.no_load_current_a < 0.0:
+            raise ValueError(
+                f"MotorParams.no_load_current_a = {self.no_load_current_a!r} A must be >= 0"
+            )
+        _require_positive("no_load_voltage_v", self.no_load_voltage_v, "V")
+        _require_positive("rotor_inertia_kgm2", self.rotor_inertia_kgm2, "kg m^2")
+        _require_finite("esc_efficiency", self.esc_efficiency)
+        if not 0.0 < self.esc_efficiency <= 1.0:
+            raise ValueError(
+                f"MotorParams.esc_efficiency = {self.esc_efficiency!r} must lie in (0, 1]"
+            )
+        if (
+            not isinstance(self.cells_in_series, int)
+            or isinstance(self.cells_in_series, bool)
+            or self.cells_in_series < 1
+        ):
+            raise ValueError(
+                f"MotorParams.cells_in_series = {self.cells_in_series!r} must be an integer >= 1"
+            )
+        _require_positive("cell_voltage_v", self.cell_voltage_v, "V")
+        _require_positive("max_current_a", self.max_current_a, "A")
+        if self.max_current_a <= self.no_load_current_a:
+            raise ValueError(
+                f"MotorParams.max_current_a = {self.max_current_a!r} A must exceed the no-load "
+                f"current {self.no_load_current_a!r} A, or the motor can deliver no torque"
+            )
+        _require_positive("speed_loop_time_constant_s", self.speed_loop_time_constant_s, "s")
+        for flag in ("active_braking", "regenerative"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(f"MotorParams.{flag} must be a bool, got {getattr(self, flag)!r}")
+
+    @property
+    def torque_constant_nm_per_a(self) -> float:
+        """K_t = 60 / (2 pi Kv) [N m/A], also the back-EMF constant K_e [V s/rad]."""
+        return RPM_PER_RADPS / self.kv_rpm_per_v
+
+    @property
+    def battery_voltage_v(self) -> float:
+        """Nominal pack voltage, cells x cell voltage [V]."""
+        return self.cells_in_series * self.cell_voltage_v
+
+    @property
+    def speed_gain_a_per_radps(self) -> float:
+        """ESC proportional speed gain K_p = J / (K_t tau_s) [A/(rad/s)]."""
+        return self.rotor_inertia_kgm2 / (
+            self.torque_constant_nm_per_a * self.speed_loop_time_constant_s
+        )
+
+    @property
+    def no_load_speed_radps(self) -> float:
+        """Unloaded speed at full duty on the nominal pack, (V_bus - I0 R) / K_e [rad/s]."""
+        return (
+            self.battery_voltage_v - self.no_load_current_a * self.winding_resistance_ohm
+        ) / self.torque_constant_nm_per_a
+
+    @property
+    def mechanical_time_constant_s(self) -> float:
+        """Open-loop (fixed-duty) time constant J R / (K_t K_e) of the bare motor [s]."""
+        kt = self.torque_constant_nm_per_a
+        return self.rotor_inertia_kgm2 * self.winding_resistance_ohm / (kt * kt)
+
+    def packed(self) -> np.ndarray:
+        """The float64 parameter array of the kernels (see :func:`pack_motor_params`)."""
+        return pack_motor_params(self)
+
+
+def _require_finite(name: str, value: float) -> None:
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"MotorParams.{name} must be a finite number, got {value!r}")
+
+
+def _require_positive(name: str, value: float, unit: str) -> None:
+    _require_finite(name, value)
+    if value <= 0.0:
+        raise ValueError(f"MotorParams.{name} = {value!r} {unit} must be > 0")
+
+
+def pack_motor_params(params: MotorParams) -> np.ndarray:
+    """Pack the constants the kernels need into a float64 array.
+
+    Args:
+        params: Validated motor, ESC and battery constants.
+
+    Returns:
+        Array of length :data:`N_MOTOR_PARAMS`; slot ``P_X`` holds quantity ``X`` (names in
+        :data:`MOTOR_PARAM_NAMES`), with booleans stored as 1.0 / 0.0.
+    """
+    packed = np.empty(N_MOTOR_PARAMS, dtype=np.float64)
+    packed[P_TORQUE_CONSTANT] = params.torque_constant_nm_per_a
+    packed[P_RESISTANCE] = params.winding_resistance_ohm
+    packed[P_NO_LOAD_CURRENT] = params.no_load_current_a
+    packed[P_INERTIA] = params.rotor_inertia_kgm2
+    packed[P_ESC_EFFICIENCY] = params.esc_efficiency
+    packed[P_BUS_VOLTAGE] = params.battery_voltage_v
+    packed[P_MAX_CURRENT] = params.max_current_a
+    packed[P_SPEED_GAIN] = params.speed_gain_a_per_radps
+    packed[P_ACTIVE_BRAKING] = 1.0 if params.active_braking else 0.0
+    packed[P_REGENERATIVE] = 1.0 if params.regenerative else 0.0
+    return packed
+
+
+def load_motor_params(path: str | Path | None = None, **overrides: Any) -> MotorParams:
+    """Read a motor data file (``{"fields": {name: {value, unit, source}}}``).
+
+    Args:
+        path: JSON file; default :data:`DEFAULT_MOTOR_FILE` (T-Motor MN4014 KV400, 6S).
+        **overrides: Field values replacing those of the file; their source becomes
+            "set by the caller".
+
+    Returns:
+        The validated parameters, with ``sources`` filled from the file.
+
+    Raises:
+        ValueError: On an unknown format, an unknown field or a non-physical value.
+    """
+    data = json.loads(Path(path or DEFAULT_MOTOR_FILE).read_text())
+    if data.get("format") != 1:
+        raise ValueError(f"unsupported motor data format {data.get('format')!r} in {path}")
+    values = {key: entry["value"] for key, entry in data["fields"].items()}
+    sources = {key: entry["source"] for key, entry in data["fields"].items()}
+    known = set(MotorParams.__dataclass_fields__) - {"name", "sources"}
+    unknown = (set(values) | set(overrides)) - known
+    if unknown:
+        raise ValueError(f"unknown MotorParams fields: {sorted(unknown)}")
+    values.update(overrides)
+    sources.update(dict.fromkeys(overrides, "set by the caller"))
+    return MotorParams(name=data["name"], sources=sources, **values)
+
+
+def load_bench_test(path: str | Path | None = None) -> dict[str, Any]:
+    """The manufacturer bench table stored with the motor constants (``bench_test``)."""
+    return json.loads(Path(path or DEFAULT_MOTOR_FILE).read_text())["bench_test"]
+
+
+# --- Kernels -----------------------------------------------------------------------------------
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _ramp(omega_radps: float) -> float:
+    """Fade factor in [0, 1] of the no-load loss near standstill (FRICTION_RAMP_RADPS)."""
+    return min(1.0, max(omega_radps, 0.0) / FRICTION_RAMP_RADPS)
+
+
+@_jit
+def _phase_current(
+    omega_radps: float, omega_cmd_radps: float, bus_voltage_v: float, params: np.ndarray
+) -> float:
+    """ESC phase current [A] at rotor speed ``omega`` for a (non-negative) speed command.
+
+    Proportional speed law with no-load feedforward, clipped to the current limit and to the
+    band the duty range allows: ``d = 1`` caps it at ``(V_bus - K_e Omega) / R``, ``d = 0``
+    (phases shorted) floors it at ``-K_e Omega / R``. Non-increasing in ``omega``.
+    """
+    kt = params[P_TORQUE_CONSTANT]
+    resistance = params[P_RESISTANCE]
+    max_current = params[P_MAX_CURRENT]
+    wanted = params[P_NO_LOAD_CURRENT] * _ramp(omega_cmd_radps) + params[P_SPEED_GAIN] * (
+        omega_cmd_radps - omega_radps
+    )
+    upper = min(max_current, (bus_voltage_v - kt * omega_radps) / resistance)
+    floor = -max_current if params[P_ACTIVE_BRAKING] != 0.0 else 0.0
+    lower = max(floor, -kt * omega_radps / resistance)
+    if lower > upper:
+        # Back-EMF above what full duty can oppose: the bridge diodes conduct.
+        return upper
+    return min(max(wanted, lower), upper)
+
+
+@_jit
+def _bus_power(terminal_voltage_v: float, phase_current_a: float, params: np.ndarray) -> float:
+    """Power drawn from the battery [W] for a given motor terminal voltage and current."""
+    terminal_power = terminal_voltage_v * phase_current_a
+    if terminal_power >= 0.0:
+        return terminal_power / params[P_ESC_EFFICIENCY]
+    if params[P_REGENERATIVE] != 0.0:
+        return terminal_power * params[P_ESC_EFFICIENCY]
+    return 0.0
+
+
+@_jit
+def motor_step_at_voltage(
+    omega_radps: float,
+    omega_cmd_radps: float,
+    load_torque_nm: float,
+    dt_s: float,
+    bus_voltage_v: float,
+    params: np.ndarray,
+) -> tuple[float, float, float, float, float]:
+    """Advance one rotor by ``dt_s`` on a given bus voltage (e.g. a sagging pack).
+
+    Args:
+        omega_radps: Rotor speed at the start of the step [rad/s], >= 0.
+        omega_cmd_radps: Commanded rotor speed [rad/s]; negative commands act as 0.
+        load_torque_nm: Aerodynamic torque opposing the rotation [N m], held over the step.
+        dt_s: Step [s], > 0. Any size is stable; 2 ms is the intended one.
+        bus_voltage_v: Battery voltage at the ESC [V], > 0.
+        params: Packed parameters (:func:`pack_motor_params`).
+
+    Returns:
+        ``(new_omega_radps, motor_current_a, duty, battery_current_a, electrical_power_w)``
+        at the end of the step: rotor speed, phase current (negative while braking), duty in
+        [0, 1], battery current and power drawn from the battery (``V_bus I_bat``; never
+        negative unless regeneration is enabled).
+    """
+    kt = params[P_TORQUE_CONSTANT]
+    resistance = params[P_RESISTANCE]
+    no_load = params[P_NO_LOAD_CURRENT]
+    gain = params[P_SPEED_GAIN]
+    command = max(omega_cmd_radps, 0.0)
+    floor = -params[P_MAX_CURRENT] if params[P_ACTIVE_BRAKING] != 0.0 else 0.0
+
+    # Backward Euler: omega' = start + c I(omega'), with the loss and load torques explicit.
+    scale = dt_s * kt / params[P_INERTIA]
+    start = omega_radps - scale * (no_load * _ramp(omega_radps) + load_torque_nm / kt)
+
+    # I(omega) is continuous, non-increasing and affine on each of five pieces, so the root is
+    # the one piece solution whose residual vanishes; take the smallest residual.
+    best_omega = omega_radps
+    best_residual = math.inf
+    for piece in range(5):
+        if piece == 0:  # unsaturated speed law
+            offset, slope = no_load * _ramp(command) + gain * command, -gain
+        elif piece == 1:  # current limit
+            offset, slope = params[P_MAX_CURRENT], 0.0
+        elif piece == 2:  # full duty
+            offset, slope = bus_voltage_v / resistance, -kt / resistance
+        elif piece == 3:  # braking limit (or freewheel at zero current)
+            offset, slope = floor, 0.0
+        else:  # zero duty, phases shorted
+            offset, slope = 0.0, -kt / resistance
+        candidate = (start + scale * offset) / (1.0 - scale * slope)
+        current = _phase_current(candidate, command, bus_voltage_v, params)
+        residual = abs(candidate - start - scale * current)
+        if residual < best_residual:
+            best_residual = residual
+            best_omega = candidate
+
+    new_omega = max(best_omega, 0.0)  # the ESC drives one direction; the rotor stops at zero
+    current = _phase_current(new_omega, command, bus_voltage_v, params)
+    terminal_voltage = kt * new_omega + resistance * current
+    duty = min(max(terminal_voltage / bus_voltage_v, 0.0), 1.0)
+    power = _bus_power(terminal_voltage, current, params)
+    return new_omega, current, duty, power / bus_voltage_v, power
+
+
+@_jit
+def motor_step(
+    omega_radps: float,
+    omega_cmd_radps: float,
+    load_torque_nm: float,
+    dt_s: float,
+    params: np.ndarray,
+) -> tuple[float, float, float, float, float]:
+    """Advance one rotor by ``dt_s`` on the nominal pack voltage ``params[P_BUS_VOLTAGE]``.
+
+    Same arguments and returns as :func:`motor_step_at_voltage` without ``bus_voltage_v``.
+    """
+    return motor_step_at_voltage(
+        omega_radps, omega_cmd_radps, load_torque_nm, dt_s, params[P_BUS_VOLTAGE], params
+    )
+
+
+@_jit
+def steady_state_at_voltage(
+    omega_radps: float, load_torque_nm: float, bus_voltage_v: float, params: np.ndarray
+) -> tuple[float, float, float, float, float]:
+    """Operating point of a rotor held at ``omega_radps`` against ``load_torque_nm``.
+
+    Args:
+        omega_radps: Rotor speed [rad/s], >= 0.
+        load_torque_nm: Load torque at that speed [N m].
+        bus_voltage_v: Battery voltage at the ESC [V], > 0.
+        params: Packed parameters (:func:`pack_motor_params`).
+
+    Returns:
+        ``(current_a, voltage_v, duty, electrical_power_w, efficiency)``: phase current
+        ``Q / K_t + I0``, motor terminal voltage ``K_e Omega + R I``, duty ``V_m / V_bus`` (not
+        clipped: above 1 the point is out of reach on this pack, and ``current_a`` may also
+        exceed ``I_max``), power drawn from the battery and the motor + ESC efficiency
+        ``Q Omega / P_el`` (0 where either is not positive).
+    """
+    kt = params[P_TORQUE_CONSTANT]
+    current = load_torque_nm / kt + params[P_NO_LOAD_CURRENT] * _ramp(omega_radps)
+    voltage = kt * omega_radps + params[P_RESISTANCE] * current
+    power = _bus_power(voltage, current, params)
+    shaft = load_torque_nm * omega_radps
+    efficiency = shaft / power if power > 0.0 and shaft > 0.0 else 0.0
+    return current, voltage, voltage / bus_voltage_v, power, efficiency
+
+
+@_jit
+def steady_state(
+    omega_radps: float, load_torque_nm: float, params: np.ndarray
+) -> tuple[float, float, float, float, float]:
+    """:func:`steady_state_at_voltage` on the nominal pack voltage ``params[P_BUS_VOLTAGE]``."""
+    return steady_state_at_voltage(omega_radps, load_torque_nm, params[P_BUS_VOLTAGE], params)
+
+
+@_jit
+def speed_droop(load_torque_nm: float, params: np.ndarray) -> float:
+    """Steady speed shortfall ``Omega_cmd - Omega`` [rad/s] of the ESC loop under a load.
+
+    ``Q / (K_t K_p) = Q tau_s / J`` while no limit is active; add it to the command to land on
+    the wanted speed.
+    """
+    return load_torque_nm / (params[P_TORQUE_CONSTANT] * params[P_SPEED_GAIN])
