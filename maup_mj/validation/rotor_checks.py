@@ -1,0 +1,441 @@
+"""Independent evidence for the BEMT rotor model (maup_mj.bemt).
+
+Two checks, each returned as ``{"name", "source", "quantity", "max_error_pct", "tolerance_pct",
+"kind": "independent evidence"}`` together with a per-point table for plotting:
+
+* :func:`measured_coefficient_check`: BEMT against the wind-tunnel CT and CP of the APC 16x8E
+  (UIUC Propeller Database), static over rotor speed and against advance ratio J. No model
+  parameter was tuned to these data.
+* :func:`dynbem_check`: BEMT against dynbem (an independent Rust BEM implementation) with the
+  same geometry and polar, over rotor speed, axial and edgewise inflow, including descent
+  through the vortex-ring state (spread reported there, no tolerance claimed).
+
+dynbem is optional and imported lazily inside :func:`dynbem_check`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from maup_mj import bemt
+
+MEASURED_FILE = bemt.DATA_DIR / "apce_16x8_measured.csv"
+MEASURED_SOURCE = (
+    "UIUC Propeller Database (Brandt, Deters, Ananda, Dantsker, Selig), APC 16x8E tests "
+    "2150od (static), 2154od (4968 rpm) and 2155od (5027 rpm); maup_mj/data/apce_16x8_measured.csv"
+)
+MEASURED_TOLERANCE_PCT = 10.0
+DYNBEM_TOLERANCE_PCT = 5.0
+KIND = "independent evidence"
+
+
+@dataclass(frozen=True)
+class MeasuredPoints:
+    """Measured propeller coefficients (UIUC definitions, see the CSV header).
+
+    Attributes:
+        test: UIUC test identifier per point.
+        rpm: Rotor speed [rev/min].
+        advance_ratio: J = V / (n D) [-].
+        ct: T / (rho n^2 D^4) [-].
+        cp: P / (rho n^3 D^5) [-].
+    """
+
+    test: np.ndarray
+    rpm: np.ndarray
+    advance_ratio: np.ndarray
+    ct: np.ndarray
+    cp: np.ndarray
+
+
+def load_measured(path: str | Path = MEASURED_FILE) -> MeasuredPoints:
+    """Read the digitised measured coefficients (``#`` lines are provenance comments)."""
+    with Path(path).open(encoding="utf-8") as stream:
+        rows = list(csv.DictReader(line for line in stream if not line.startswith("#")))
+    return MeasuredPoints(
+        test=np.array([row["test"] for row in rows]),
+        rpm=np.array([float(row["rpm"]) for row in rows]),
+        advance_ratio=np.array([float(row["J"]) for row in rows]),
+        ct=np.array([float(row["CT"]) for row in rows]),
+        cp=np.array([float(row["CP"]) for row in rows]),
+    )
+
+
+def model_uiuc_coefficients(
+    propeller: bemt.Propeller, rpm: np.ndarray, advance_ratio: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """BEMT CT and CP in the UIUC definitions at the given rpm and J (axial flow)."""
+    n_rps = np.asarray(rpm, dtype=np.float64) / 60.0
+    diameter = 2.0 * propeller.radius_m
+    omega = 2.0 * math.pi * n_rps
+    v_axial = np.asarray(advance_ratio, dtype=np.float64) * n_rps * diameter
+    rho = bemt.SEA_LEVEL_DENSITY_KGPM3
+    loads = bemt.solve_bemt(propeller, omega, v_axial, 0.0, rho)
+    ct = loads.thrust_n / (rho * n_rps**2 * diameter**4)
+    cp = loads.power_w / (rho * n_rps**3 * diameter**5)
+    return ct, cp
+
+
+def measured_coefficient_check(
+    propeller: bemt.Propeller | None = None,
+    measured: MeasuredPoints | None = None,
+    *,
+    hover_rpm: float = 2475.0,
+    rpm_ratio_range: tuple[float, float] = (0.5, 1.6),
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """BEMT against the measured CT and CP of the APC 16x8E.
+
+    Error metrics: static points, relative error of CT and CP; J sweeps, error in % of the
+    measured static value at the sweep's rpm (CT passes through zero near J = 0.62, so a
+    pointwise relative error is undefined there; the static value is the natural scale). The
+    static check is reported separately over the rotor speeds the vehicle uses
+    (``rpm_ratio_range`` times ``hover_rpm``) and over all measured speeds; the J sweeps were
+    run at about 5000 rpm, i.e. 2x hover speed.
+
+    Returns:
+        (checks, points): the check dicts and one dict per measured point.
+    """
+    propeller = bemt.load_propeller() if propeller is None else propeller
+    measured = load_measured() if measured is None else measured
+    ct_model, cp_model = model_uiuc_coefficients(propeller, measured.rpm, measured.advance_ratio)
+    static = measured.advance_ratio == 0.0
+    static_ct_at = _static_interpolator(measured)
+    scale_ct = np.where(static, measured.ct, static_ct_at(measured.rpm, "ct"))
+    scale_cp = np.where(static, measured.cp, static_ct_at(measured.rpm, "cp"))
+    err_ct = 100.0 * (ct_model - measured.ct) / scale_ct
+    err_cp = 100.0 * (cp_model - measured.cp) / scale_cp
+    in_range = (measured.rpm >= rpm_ratio_range[0] * hover_rpm) & (
+        measured.rpm <= rpm_ratio_range[1] * hover_rpm
+    )
+    sweep = ~static
+
+    def _max(err: np.ndarray, mask: np.ndarray) -> float:
+        return float(np.max(np.abs(err[mask])))
+
+    source = MEASURED_SOURCE
+    lo, hi = (round(f * hover_rpm) for f in rpm_ratio_range)
+    checks = [
+        _check(
+            f"APC 16x8E static CT, {lo}-{hi} rpm (vehicle range)",
+            source,
+            "CT = T/(rho n^2 D^4), relative error",
+            _max(err_ct, static & in_range),
+            MEASURED_TOLERANCE_PCT,
+        ),
+        _check(
+            f"APC 16x8E static CP, {lo}-{hi} rpm (vehicle range)",
+            source,
+            "CP = P/(rho n^3 D^5), relative error",
+            _max(err_cp, static & in_range),
+            MEASURED_TOLERANCE_PCT,
+        ),
+        _check(
+            "APC 16x8E static CT, all measured speeds 980-6953 rpm",
+            source,
+            "CT, relative error",
+            _max(err_ct, static),
+            MEASURED_TOLERANCE_PCT,
+        ),
+        _check(
+            "APC 16x8E static CP, all measured speeds 980-6953 rpm",
+            source,
+            "CP, relative error",
+            _max(err_cp, static),
+            MEASURED_TOLERANCE_PCT,
+        ),
+        _check(
+            "APC 16x8E CT vs J (0.10-0.62) at about 5000 rpm",
+            source,
+            "CT error in % of the static CT at the same rpm",
+            _max(err_ct, sweep),
+            MEASURED_TOLERANCE_PCT,
+        ),
+        _check(
+            "APC 16x8E CP vs J (0.10-0.62) at about 5000 rpm",
+            source,
+            "CP error in % of the static CP at the same rpm",
+            _max(err_cp, sweep),
+            MEASURED_TOLERANCE_PCT,
+        ),
+    ]
+    points = [
+        {
+            "test": str(measured.test[i]),
+            "rpm": float(measured.rpm[i]),
+            "J": float(measured.advance_ratio[i]),
+            "ct_measured": float(measured.ct[i]),
+            "ct_model": float(ct_model[i]),
+            "ct_error_pct": float(err_ct[i]),
+            "cp_measured": float(measured.cp[i]),
+            "cp_model": float(cp_model[i]),
+            "cp_error_pct": float(err_cp[i]),
+        }
+        for i in range(measured.rpm.size)
+    ]
+    return checks, points
+
+
+def _static_interpolator(measured: MeasuredPoints):
+    static = measured.advance_ratio == 0.0
+    rpm = measured.rpm[static]
+    values = {"ct": measured.ct[static], "cp": measured.cp[static]}
+
+    def at(query_rpm: np.ndarray, name: str) -> np.ndarray:
+        return np.interp(query_rpm, rpm, values[name])
+
+    return at
+
+
+def _check(
+    name: str, source: str, quantity: str, max_error_pct: float, tolerance_pct: float
+) -> dict[str, Any]:
+    return {
+        "name": name,
+        "source": source,
+        "quantity": quantity,
+        "max_error_pct": float(max_error_pct),
+        "tolerance_pct": float(tolerance_pct),
+        "kind": KIND,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# dynbem cross-check
+# ---------------------------------------------------------------------------------------------
+
+DYNBEM_SOURCE = (
+    "dynbem 0.8.0 (PyPI; github.com/mcroomp/dynbem): QuasiStaticBEM (annulus BEM with Prandtl "
+    "tip/hub loss) and PittPetersModel relaxed to steady state (uniform + first-harmonic inflow, "
+    "Leishman vortex-ring polynomial), same APC 16x8E geometry and the same polar sampled every "
+    "0.1 deg (frozen at Re = 6e4)"
+)
+DYNBEM_REYNOLDS = 6.0e4
+# Descent below 2.1 v_h (the VRS polynomial meets the windmill branch at 2.04 v_h) with edgewise
+# speed below v_h is treated as the vortex-ring band; v_h is the hover induced velocity of the
+# rotor's static thrust at the point's rotor speed.
+VRS_DESCENT_RATIO = 2.1
+
+
+@dataclass(frozen=True)
+class _DynbemModels:
+    quasi_static: Any
+    pitt_peters: Any
+
+
+def _dynbem_models(propeller: bemt.Propeller, n_azimuth: int) -> _DynbemModels:
+    import dynbem  # optional dependency, imported only here
+
+    geo = propeller.geometry
+    blade = dynbem.BladeGeometry(
+        n_blades=geo.n_blades,
+        radius_m=geo.radius_m,
+        root_cutout_m=geo.hub_radius_m,
+        chord_m=float(np.mean(geo.chord_m)),
+        twist_deg=0.0,
+        n_elements=40,
+        r_stations_m=list(geo.station_radius_m),
+        chord_stations_m=list(geo.chord_m),
+        twist_stations_deg=[math.degrees(t) for t in geo.twist_rad],
+        tip_loss=True,
+    )
+    # The linear parameters are unused: an explicit tabulated polar is passed to the models.
+    placeholder = dynbem.LinearPolarParameters(
+        CL0=0.4, CL_alpha_per_rad=6.0, CD0=0.02, alpha_stall_deg=12.0
+    )
+    definition = dynbem.RotorDefinition(blade=blade, airfoil=placeholder)
+    alpha = np.radians(np.linspace(-180.0, 180.0, 3601))
+    cl, cd = propeller.airfoil.coefficients(alpha, DYNBEM_REYNOLDS)
+    polar = dynbem.TabulatedPolar(alpha_rad=alpha, cl=cl, cd=cd)
+    return _DynbemModels(
+        quasi_static=dynbem.QuasiStaticBEM(definition, polar, n_azimuth),
+        pitt_peters=dynbem.PittPetersModel(definition, polar, n_azimuth),
+    )
+
+
+def _dynbem_loads(
+    model: Any, omega: float, v_perp: float, v_par: float, rho: float, relax: bool
+) -> tuple[float, float, float]:
+    """(thrust, torque, in-plane force along the wind) of a level dynbem rotor (NED frame).
+
+    The hub axis is +z (down), so a downward wind ``v_perp`` flows down through the disc
+    (dynbem's v_climb > 0), matching this project's V_perp sign.
+    """
+    import dynbem
+
+    inputs = dynbem.RotorInputs(
+        collective_rad=0.0,
+        tilt_lon=0.0,
+        tilt_lat=0.0,
+        R_hub=np.eye(3),
+        v_hub_world=np.zeros(3),
+        wind_world=np.array([v_par, 0.0, v_perp]),
+        omega_rad_s=omega,
+        rho_kg_m3=rho,
+    )
+    state = model.initial_rotor_state()
+    if relax:
+        # Explicit harmonic-state steps go unstable above about 0.5 Omega dt; 0.12 is safe.
+        state = dynbem.relax_inflow(model, state, inputs, n_steps=2000, dt=0.12 / omega)
+    result, _ = model.compute_forces(inputs, state)
+    force = np.asarray(result.F_world)
+    return -float(force[2]), float(result.Q_spin), float(force[0])
+
+
+def dynbem_operating_points(hover_omega_radps: float) -> list[dict[str, Any]]:
+    """The sweep: rotor speed, climb, windmill descent, vortex-ring band, edgewise flight."""
+    points: list[dict[str, Any]] = []
+
+    def add(regime: str, ratio: float, v_perp: float, v_par: float) -> None:
+        points.append(
+            {
+                "regime": regime,
+                "omega_radps": ratio * hover_omega_radps,
+                "v_perp_mps": v_perp,
+                "v_par_mps": v_par,
+            }
+        )
+
+    for ratio in (0.5, 0.75, 1.0, 1.25, 1.6):
+        add("axial", ratio, 0.0, 0.0)
+    for ratio in (0.75, 1.0, 1.6):
+        for v in (2.0, 4.0, 6.0, 8.0, 10.0, 12.0):
+            add("axial", ratio, v, 0.0)
+    for ratio in (0.75, 1.0, 1.6):
+        for v in (-12.0, -11.0, -10.0, -9.0):
+            add("axial", ratio, v, 0.0)
+    for v in (-1.0, -2.0, -3.0, -4.0, -5.0, -6.0, -7.0, -8.0):
+        for v_par in (0.0, 1.0, 2.0):
+            add("vortex ring", 1.0, v, v_par)
+    for ratio in (1.0, 1.3):
+        for v_perp in (-3.0, 0.0, 3.0):
+            for v_par in (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0):
+                add("edgewise", ratio, v_perp, v_par)
+    return points
+
+
+def dynbem_check(
+    propeller: bemt.Propeller | None = None, *, n_azimuth: int = 24
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """BEMT against dynbem with the same geometry and polar.
+
+    Pairings (model options matched where dynbem allows):
+
+    * axial flow outside the vortex-ring band vs QuasiStaticBEM, both with Prandtl tip and
+      hub loss (dynbem adds a tangential induction factor, this BEMT neglects swirl);
+    * axial flow outside the band, vortex-ring band and edgewise flight vs Pitt-Peters
+      relaxed to steady state, this BEMT without tip loss (Pitt-Peters has none). In edgewise
+      flight Pitt-Peters has first-harmonic inflow driven by the hub moments, this BEMT an
+      inflow uniform in azimuth, so it is a comparison of two inflow models, not of two codes.
+
+    Errors are in % of the dynbem hover thrust / torque at the same rotor speed. Inside the
+    vortex-ring band the spread is reported with no tolerance (``tolerance_pct`` = inf).
+
+    Returns:
+        (checks, points): check dicts and one dict per operating point and pairing.
+    """
+    propeller = bemt.load_propeller() if propeller is None else propeller
+    frozen = bemt.Propeller(
+        geometry=propeller.geometry,
+        airfoil=propeller.airfoil.at_reynolds(DYNBEM_REYNOLDS),
+        kinematic_viscosity_m2ps=propeller.kinematic_viscosity_m2ps,
+        source_file=propeller.source_file,
+    )
+    models = _dynbem_models(frozen, n_azimuth)
+    rho = bemt.SEA_LEVEL_DENSITY_KGPM3
+    hover = bemt.hover_point(frozen, 5.0, rho)
+    ops = dynbem_operating_points(hover.omega_radps)
+    v_h_hover = math.sqrt(hover.thrust_n / (2.0 * rho * frozen.geometry.disc_area_m2))
+    for op in ops:
+        v_h = v_h_hover * op["omega_radps"] / hover.omega_radps
+        in_band = -VRS_DESCENT_RATIO * v_h < op["v_perp_mps"] < 0.0 and op["v_par_mps"] < v_h
+        op["regime"] = "vortex ring" if in_band else op["regime"]
+        if op["regime"] == "vortex ring" and not in_band:
+            op["regime"] = "axial" if op["v_par_mps"] == 0.0 else "edgewise"
+    omega = np.array([op["omega_radps"] for op in ops])
+    v_perp = np.array([op["v_perp_mps"] for op in ops])
+    v_par = np.array([op["v_par_mps"] for op in ops])
+    with_loss = bemt.solve_bemt(frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth)
+    no_loss = bemt.solve_bemt(
+        frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth, tip_loss=False
+    )
+    hover_ref: dict[tuple[str, float], tuple[float, float]] = {}
+    points: list[dict[str, Any]] = []
+    for i, op in enumerate(ops):
+        pairings = [("pitt_peters", models.pitt_peters, no_loss, True)]
+        if op["regime"] == "axial":
+            pairings.append(("quasi_static", models.quasi_static, with_loss, False))
+        for label, model, mine, relax in pairings:
+            key = (label, round(op["omega_radps"], 6))
+            if key not in hover_ref:
+                t_h, q_h, _ = _dynbem_loads(model, op["omega_radps"], 0.0, 0.0, rho, relax)
+                hover_ref[key] = (t_h, q_h)
+            t_h, q_h = hover_ref[key]
+            t_d, q_d, h_d = _dynbem_loads(
+                model, op["omega_radps"], op["v_perp_mps"], op["v_par_mps"], rho, relax
+            )
+            t_m = float(mine.thrust_n[i])
+            q_m = float(mine.torque_nm[i])
+            points.append(
+                {
+                    **op,
+                    "dynbem_model": label,
+                    "thrust_bemt_n": t_m,
+                    "thrust_dynbem_n": t_d,
+                    "torque_bemt_nm": q_m,
+                    "torque_dynbem_nm": q_d,
+                    "h_force_bemt_n": float(mine.h_force_n[i]),
+                    "inplane_force_dynbem_n": h_d,
+                    "thrust_error_pct": 100.0 * (t_m - t_d) / t_h,
+                    "torque_error_pct": 100.0 * (q_m - q_d) / q_h,
+                }
+            )
+    return _dynbem_summary(points), points
+
+
+def _dynbem_summary(points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    groups = [
+        (
+            "axial flow outside VRS vs QuasiStaticBEM (both with tip loss)",
+            "axial",
+            "quasi_static",
+            DYNBEM_TOLERANCE_PCT,
+        ),
+        (
+            "axial flow outside VRS vs Pitt-Peters (no tip loss)",
+            "axial",
+            "pitt_peters",
+            DYNBEM_TOLERANCE_PCT,
+        ),
+        (
+            "edgewise flight 5-35 m/s vs Pitt-Peters (no tip loss)",
+            "edgewise",
+            "pitt_peters",
+            DYNBEM_TOLERANCE_PCT,
+        ),
+        (
+            "vortex-ring band (descent < 2.1 v_h, V_par < v_h) vs Pitt-Peters (spread, no tolerance)",
+            "vortex ring",
+            "pitt_peters",
+            math.inf,
+        ),
+    ]
+    checks = []
+    for title, regime, model, tolerance in groups:
+        sel = [p for p in points if p["regime"] == regime and p["dynbem_model"] == model]
+        for quantity, key in (("thrust", "thrust_error_pct"), ("torque", "torque_error_pct")):
+            checks.append(
+                _check(
+                    f"dynbem {quantity}: {title}",
+                    DYNBEM_SOURCE,
+                    f"{quantity} difference in % of the dynbem hover {quantity} at the same rpm",
+                    max(abs(p[key]) for p in sel),
+                    tolerance,
+                )
+            )
+    return checks
