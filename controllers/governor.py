@@ -215,6 +215,17 @@ def _row(a: np.ndarray, i: int) -> tuple:
 
 
 @_jit
+def _stops_within(
+    position: tuple, velocity: tuple, goal: tuple, max_accel: float, step_s: float
+) -> bool:
+    """True when the reference is within one braking step of the goal and nearly at rest."""
+    ex, ey, ez = goal[0] - position[0], goal[1] - position[1], goal[2] - position[2]
+    d = math.sqrt(ex * ex + ey * ey + ez * ez)
+    speed = math.sqrt(velocity[0] ** 2 + velocity[1] ** 2 + velocity[2] ** 2)
+    return speed <= 1.01 * max_accel * step_s and d <= speed * step_s + 1e-9
+
+
+@_jit
 def governor_step(
     state: GovernorState,
     i: int,
@@ -280,6 +291,10 @@ def governor_step(
     elif stop_in >= 0.0 and stop_in <= step_s + 1e-6:
         new_p, new_v = goal, (0.0, 0.0, 0.0)  # lands on the goal within this step
         state.arrival_s[i] = t_s + stop_in
+    elif not through and _stops_within(position, velocity, goal, a_max, step_s):
+        # Following the braking curve by the steering law rather than on it exactly.
+        new_p, new_v = goal, (0.0, 0.0, 0.0)
+        state.arrival_s[i] = t_s + step_s
     else:
         new_p, new_v = _advance(position, velocity, accel, step_s)
         if through and not arrived:

@@ -50,6 +50,7 @@ from llvmlite import ir as llvm_ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+from maup_mj.bemt import rotor_loads_from_table
 from maup_mj.controllers import (
     CascadedPIDController,
     ControllerGains,
@@ -61,6 +62,7 @@ from maup_mj.controllers import (
 )
 from maup_mj.controllers.governor import GovernorState, governor_step
 from maup_mj.controllers.trajectory import DEFAULT_ACCELERATION_LEAD_S
+from maup_mj.motor import P_INERTIA, motor_step
 from maup_mj.rotor_power import RotorPowerModel
 
 # error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
@@ -1091,6 +1093,12 @@ def mj_step_address() -> int:
     return int(address)
 
 
+@_jit
+def call_mj_step(function_address: int, model_address: int, data_address: int) -> None:
+    """One ``mj_step`` through its C address (for tests of :func:`mj_step_address`)."""
+    _call_mj_step(function_address, model_address, data_address)
+
+
 # The controller and rotor power kernels, compiled a second time for inlining into the fused
 # loop (the same Python functions, so the math has one source).
 _control_step_inlined = _jit_inline(governed_control_kernel.py_func)
@@ -1384,6 +1392,9 @@ def fused_slot_kernel(
     mj_arrays: tuple,
     controller: tuple,
     power: tuple,
+    rotor: tuple,
+    bemt: bool,
+    physics_dt_s: float,
     work: tuple,
     arrival_s: np.ndarray,
     totals: np.ndarray,
@@ -1421,6 +1432,13 @@ def fused_slot_kernel(
         power: (params, scratch (3, n, 4), induced, axial, profile, induced velocity, vortex
             flags, shaft, unclamped, energy, unclamped energy, vortex time): the chunk's rows
             of the CompiledRotorPower buffers (warm-started from the induced velocity).
+        rotor: (tables (C_T, C_Q, C_H), grid (BEMT_GRID_WIDTH,), motor params, rotor
+            positions (4, 3) [m], yaw signs (4,), rotor speeds (n, 4) [rad/s], commanded
+            speeds (n, 4), electrical energy (n,) [J], shaft energy (n,) [J]): the
+            blade-element rotor on its motor (used when ``bemt``).
+        bemt: Rotor model "bemt": forces from the rotor table and motors (see
+            :func:`_bemt_physics_step`) instead of the actuators and the momentum power model.
+        physics_dt_s: Physics timestep [s].
         work: (state (n, STATE_WIDTH), sensors (3, n, 4), held (n, HELD_WIDTH)) scratch.
         arrival_s: (n,) reference arrival times [s] (the governor's, inf until arrival).
         totals: (n, SLOT_WIDTH) accumulators. terms: (n, 3, 4) per-rotor power sums [W].
@@ -1465,8 +1483,16 @@ def fused_slot_kernel(
             if code != SLOT_OK:
                 status[1] = step
                 return code
+            if bemt:
+                _bemt_commands(wind, layout, rotor, work, controller[4])
+                ctrl = mj_arrays[2]
+                for i in range(layout.shape[0]):
+                    for r in range(_N_ROTORS):
+                        ctrl[layout[i, LAYOUT_CTRL + r]] = 0.0
+        if bemt:
+            _bemt_physics_step(physics_dt_s, wind, layout, mj_arrays, rotor, work, totals, terms)
         _call_mj_step(mj_step_function, model_address, data_address)
-        if (s + 1) % steps_per_sample == 0:
+        if not bemt and (s + 1) % steps_per_sample == 0:
             _sample_power(sample_dt_s, layout, sensordata, power, work, totals, terms)
     if finish:
         state, _, held = work
@@ -1477,6 +1503,146 @@ def fused_slot_kernel(
             return SLOT_NON_FINITE
         _add_drag_work(state, held, totals)
     return SLOT_OK
+
+
+# --- Blade-element rotor on a motor (rotor_model="bemt") -------------------------------------
+# Grid and air constants of the rotor table (1-D float64 array "grid").
+BEMT_MU_Z_MIN = 0
+BEMT_MU_Z_STEP = 1
+BEMT_MU_X_MIN = 2
+BEMT_MU_X_STEP = 3
+BEMT_AIR_DENSITY = 4  # [kg/m^3]
+BEMT_RADIUS = 5  # [m]
+BEMT_HOVER_CT = 6  # C_T at the static hover point (floor of the thrust inversion)
+BEMT_GRID_WIDTH = 7
+
+
+@_jit_inline
+def _hub_air_velocity(state: np.ndarray, i: int, rows: tuple, r_pos: tuple, wind_body: tuple):
+    """Air velocity seen by a rotor hub in the body frame: hub velocity minus wind [m/s]."""
+    v_world = (state[i, _STATE_QVEL], state[i, _STATE_QVEL + 1], state[i, _STATE_QVEL + 2])
+    v_body = _rotate_transposed(rows, v_world)
+    omega = (state[i, _STATE_QVEL + 3], state[i, _STATE_QVEL + 4], state[i, _STATE_QVEL + 5])
+    spin = _cross(omega, r_pos)
+    return (
+        v_body[0] + spin[0] - wind_body[0],
+        v_body[1] + spin[1] - wind_body[1],
+        v_body[2] + spin[2] - wind_body[2],
+    )
+
+
+@_jit_inline
+def _bemt_thrust_to_speed(
+    tables: tuple, grid: np.ndarray, thrust_n: float, omega_radps: float, hub: tuple
+) -> float:
+    """Rotor speed [rad/s] giving ``thrust_n`` at the hub's current inflow (one fixed-point step
+    from the current speed; the ESC and the outer loops absorb the rest)."""
+    if not thrust_n > 0.0:
+        return 0.0
+    radius = grid[BEMT_RADIUS]
+    rho = grid[BEMT_AIR_DENSITY]
+    omega = max(omega_radps, 1.0)
+    v_par = math.hypot(hub[0], hub[1])
+    t_unit, _, _ = rotor_loads_from_table(
+        tables[0], tables[1], tables[2], grid[BEMT_MU_Z_MIN], grid[BEMT_MU_Z_STEP],
+        grid[BEMT_MU_X_MIN], grid[BEMT_MU_X_STEP], omega, hub[2], v_par, rho, radius,
+    )  # fmt: skip
+    ct = t_unit / (rho * math.pi * radius**4 * omega * omega)
+    ct = max(ct, 0.25 * grid[BEMT_HOVER_CT])
+    return math.sqrt(thrust_n / (rho * math.pi * radius**4 * ct))
+
+
+@_jit_inline
+def _bemt_physics_step(
+    dt_s: float,
+    wind: np.ndarray,
+    layout: np.ndarray,
+    mj_arrays: tuple,
+    rotor: tuple,
+    work: tuple,
+    totals: np.ndarray,
+    terms: np.ndarray,
+) -> None:
+    """Rotor loads from the table and the motors' speed over one physics step, as forces.
+
+    For every drone: the hub air velocity of each rotor from qvel (rigid-body kinematics, wind
+    removed), thrust, torque and H-force from the rotor table at the rotor's speed, one motor +
+    ESC step towards the commanded speed; the thrusts and H-forces (world frame) and their
+    moments plus the motors' reaction torques (body frame) are written to the free joint's
+    ``qfrc_applied`` together with the held fuselage drag. Electrical and shaft energy and
+    the axial power are accumulated.
+    """
+    qpos, qvel, _, qfrc, _ = mj_arrays
+    tables, grid, motor, positions, yaw_signs, omega, omega_cmd, electrical, shaft = rotor
+    state, _, held = work
+    radius = grid[BEMT_RADIUS]
+    rho = grid[BEMT_AIR_DENSITY]
+    for i in range(layout.shape[0]):
+        for c in range(7):
+            state[i, _STATE_QPOS + c] = qpos[layout[i, LAYOUT_QPOS + c]]
+        for c in range(6):
+            state[i, _STATE_QVEL + c] = qvel[layout[i, LAYOUT_QVEL + c]]
+        rows = _quaternion_to_rows(state[i, 3], state[i, 4], state[i, 5], state[i, 6])
+        wind_body = _rotate_transposed(rows, (wind[0], wind[1], wind[2]))
+        force = (0.0, 0.0, 0.0)
+        torque = (0.0, 0.0, 0.0)
+        power_in = 0.0
+        power_shaft = 0.0
+        axial = 0.0
+        for r in range(_N_ROTORS):
+            r_pos = (positions[r, 0], positions[r, 1], positions[r, 2])
+            hub = _hub_air_velocity(state, i, rows, r_pos, wind_body)
+            v_par = math.hypot(hub[0], hub[1])
+            w = omega[i, r]
+            thrust, q_aero, h_force = rotor_loads_from_table(
+                tables[0], tables[1], tables[2], grid[BEMT_MU_Z_MIN], grid[BEMT_MU_Z_STEP],
+                grid[BEMT_MU_X_MIN], grid[BEMT_MU_X_STEP], w, hub[2], v_par, rho, radius,
+            )  # fmt: skip
+            w_new, _, _, _, p_el = motor_step(w, omega_cmd[i, r], q_aero, dt_s, motor)
+            # Reaction on the airframe: aerodynamic torque plus the torque that spun the
+            # rotor up (J dOmega/dt), i.e. the motor's electromagnetic torque net of friction.
+            q_motor = q_aero + motor[P_INERTIA] * (w_new - w) / dt_s
+            omega[i, r] = w_new
+            if v_par > 1e-9:
+                hx, hy = -h_force * hub[0] / v_par, -h_force * hub[1] / v_par
+            else:
+                hx, hy = 0.0, 0.0
+            f = (hx, hy, thrust)
+            moment = _cross(r_pos, f)
+            force = (force[0] + f[0], force[1] + f[1], force[2] + f[2])
+            torque = (
+                torque[0] + moment[0],
+                torque[1] + moment[1],
+                torque[2] + moment[2] + yaw_signs[r] * q_motor,
+            )
+            power_in += p_el
+            power_shaft += q_aero * w
+            axial += thrust * hub[2]
+            terms[i, TERM_AXIAL, r] += thrust * hub[2] * dt_s
+        force_world = _rotate(rows, force)
+        for c in range(3):
+            qfrc[layout[i, LAYOUT_FORCE + c]] = held[i, _HELD_DRAG + c] + force_world[c]
+            qfrc[layout[i, LAYOUT_QVEL + 3 + c]] = torque[c]
+        electrical[i] += power_in * dt_s
+        shaft[i] += power_shaft * dt_s
+        totals[i, SLOT_FLIGHT] += power_in * dt_s * held[i, _HELD_IN_FLIGHT]
+        totals[i, SLOT_PEAK_POWER] = max(totals[i, SLOT_PEAK_POWER], power_in)
+
+
+@_jit_inline
+def _bemt_commands(
+    wind: np.ndarray, layout: np.ndarray, rotor: tuple, work: tuple, thrust: np.ndarray
+) -> None:
+    """Commanded rotor speeds from the mixer's thrusts (table inverse at the current inflow)."""
+    tables, grid, _, positions, _, omega, omega_cmd, _, _ = rotor
+    state, _, _ = work
+    for i in range(layout.shape[0]):
+        rows = _quaternion_to_rows(state[i, 3], state[i, 4], state[i, 5], state[i, 6])
+        wind_body = _rotate_transposed(rows, (wind[0], wind[1], wind[2]))
+        for r in range(_N_ROTORS):
+            r_pos = (positions[r, 0], positions[r, 1], positions[r, 2])
+            hub = _hub_air_velocity(state, i, rows, r_pos, wind_body)
+            omega_cmd[i, r] = _bemt_thrust_to_speed(tables, grid, thrust[i, r], omega[i, r], hub)
 
 
 # --- Python API -------------------------------------------------------------------------------

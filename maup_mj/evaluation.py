@@ -161,7 +161,7 @@ def _flight_quality_summary(
     }
     if "energy_shaft_j" in totals:
         summary["shaft_energy_j"] = totals["energy_shaft_j"] / episodes
-    if "energy_electrical_j" in totals:
+    if totals.get("energy_electrical_j", 0.0) > 0.0:
         summary["electrical_energy_j"] = totals["energy_electrical_j"] / episodes
     return summary
 

@@ -55,6 +55,7 @@ from maup_mj.backend import SlotResult
 from maup_mj.controllers.gains import ControllerGains
 from maup_mj.controllers.governor import WAYPOINT_MODES, ReferenceGovernor, governor_rows
 from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
+from maup_mj.propulsion import Propulsion
 from maup_mj.rotor_power import ROTOR_SPEED_MODES, RotorPowerModel
 from maup_mj.swarm_model import SwarmModel, build_swarm, drone_prefix
 
@@ -70,6 +71,7 @@ EXTRA_KEYS: tuple[str, ...] = (
     "energy_axial_j",
     "energy_unclamped_j",
     "energy_shaft_j",
+    "energy_electrical_j",
     "energy_drag_j",
     "mean_power_w",
     "peak_power_w",
@@ -191,6 +193,7 @@ class _FusedChunk:
     mj_arrays: tuple[np.ndarray, ...]
     controller: tuple[np.ndarray, ...]
     power: tuple[np.ndarray, ...]
+    rotor: tuple
     work: tuple[np.ndarray, ...]
     arrival_s: np.ndarray
     totals: np.ndarray
@@ -355,6 +358,14 @@ class MujocoBackend:
         self.reference = ReferenceGovernor(n, waypoint_mode)
         self.waypoint_mode = waypoint_mode
         self._compiled_power = CompiledRotorPower(self.power_model, n)
+        self.bemt = rotor_model == "bemt"
+        self.propulsion: Propulsion | None = None
+        if self.bemt:
+            self.propulsion = Propulsion.default(power.air_density_kgpm3, vehicle.hover_thrust_n)
+        self.rotor_speed_radps = np.zeros((n, vehicle.n_rotors))
+        self._rotor_speed_cmd = np.zeros((n, vehicle.n_rotors))
+        self._electrical_j = np.zeros(n)
+        self._shaft_j = np.zeros(n)
         self._yaw_ref = np.zeros(n)
         self._thrust_command = np.zeros((n, vehicle.n_rotors))
         self._induced_guess = np.zeros((n, vehicle.n_rotors))
@@ -434,6 +445,24 @@ class MujocoBackend:
         self._slot_terms = np.zeros((n, 3, rotors))
         governor = self.reference.state
         controller, power = self.controller, self._compiled_power
+        if self.propulsion is not None:
+            table = self.propulsion.table
+            rotor_constants = (
+                (table.ct, table.cq, table.ch),
+                self.propulsion.grid(),
+                self.propulsion.motor_array(),
+            )
+        else:  # same types, never read
+            dummy = np.zeros((2, 2))
+            rotor_constants = (
+                (dummy, dummy, dummy),
+                np.zeros(kernels.BEMT_GRID_WIDTH),
+                np.zeros(1),
+            )
+        rotor_geometry = (
+            np.ascontiguousarray(self.vehicle.rotor_positions_m, dtype=np.float64),
+            np.asarray(self.vehicle.yaw_signs, dtype=np.float64),
+        )
         fused = []
         for chunk in self._chunks:
             rows = chunk.drones
@@ -488,6 +517,14 @@ class MujocoBackend:
                         power.energy_j[rows],
                         power.unclamped_energy_j[rows],
                         power.vortex_ring_time_s[rows],
+                    ),
+                    rotor=(
+                        *rotor_constants,
+                        *rotor_geometry,
+                        self.rotor_speed_radps[rows],
+                        self._rotor_speed_cmd[rows],
+                        self._electrical_j[rows],
+                        self._shaft_j[rows],
                     ),
                     work=(
                         np.zeros((count, kernels.STATE_WIDTH)),
@@ -583,8 +620,8 @@ class MujocoBackend:
             mujoco.mj_resetData(model, data)
             chunk.qpos.write(qpos[chunk.drones])
             chunk.qvel.write(0.0)
-            chunk.ctrl.write(hover)
-            chunk.act.write(hover)
+            chunk.ctrl.write(0.0 if self.bemt else hover)
+            chunk.act.write(0.0 if self.bemt else hover)
             data.xfrc_applied[:] = 0.0
             data.qfrc_applied[:] = 0.0
             mujoco.mj_forward(model, data)
@@ -595,6 +632,9 @@ class MujocoBackend:
         self._compiled_power.induced_velocity_mps[:] = self._induced_guess
         for fused in self._fused_chunks:
             fused.work[2].fill(0.0)  # held values (last reference velocity among them)
+        if self.propulsion is not None:
+            self.rotor_speed_radps[:] = self.propulsion.hover_speed_radps
+            self._rotor_speed_cmd[:] = self.propulsion.hover_speed_radps
         self._physics_steps = 0
         self._is_reset = True
         return position.reshape(self.n_worlds, self.n_uavs, 3)
@@ -678,7 +718,9 @@ class MujocoBackend:
             "energy_profile_j": totals["profile"],
             "energy_axial_j": totals["axial"],
             "energy_unclamped_j": totals["induced"] + totals["profile"] + totals["axial"],
-            "energy_shaft_j": energy,
+            "energy_shaft_j": totals["shaft"],
+            # Only the bemt rotor has a motor; the momentum models report 0 here.
+            "energy_electrical_j": energy if self.bemt else np.zeros(n),
             "energy_drag_j": totals["drag"],
             "mean_power_w": energy / tau,
             "peak_power_w": totals["peak_power"],
@@ -787,6 +829,8 @@ class MujocoBackend:
         sample_dt = self.control_period_s / (k // steps_per_sample)
         power = self._compiled_power
         power.reset_energy()
+        self._electrical_j.fill(0.0)
+        self._shaft_j.fill(0.0)
         totals, terms = self._slot_totals, self._slot_terms
         totals.fill(0.0)
         terms.fill(0.0)
@@ -819,15 +863,24 @@ class MujocoBackend:
         self._check_warnings(t0 + self.control_steps_per_slot * self.control_period_s, t0)
 
         self._induced_guess[:] = power.induced_velocity_mps
-        flight = totals[:, kernels.SLOT_FLIGHT] * sample_dt
-        energy = power.energy_j.copy()
+        if self.bemt:
+            flight = totals[:, kernels.SLOT_FLIGHT].copy()  # accumulated in J
+            energy = self._electrical_j.copy()
+            shaft = self._shaft_j.copy()
+            axial = terms[:, kernels.TERM_AXIAL].sum(axis=1)  # accumulated in J
+        else:
+            flight = totals[:, kernels.SLOT_FLIGHT] * sample_dt
+            energy = power.energy_j.copy()
+            shaft = energy
+            axial = terms[:, kernels.TERM_AXIAL].sum(axis=1) * sample_dt
         hover = np.maximum(energy - flight, 0.0)
         return {
             "flight": energy - hover,
             "hover": hover,
             "induced": terms[:, kernels.TERM_INDUCED].sum(axis=1) * sample_dt,
             "profile": terms[:, kernels.TERM_PROFILE].sum(axis=1) * sample_dt,
-            "axial": terms[:, kernels.TERM_AXIAL].sum(axis=1) * sample_dt,
+            "axial": axial,
+            "shaft": shaft,
             "drag": totals[:, kernels.SLOT_DRAG].copy(),
             "peak_power": totals[:, kernels.SLOT_PEAK_POWER].copy(),
             "peak_tilt": totals[:, kernels.SLOT_PEAK_TILT].copy(),
@@ -861,6 +914,9 @@ class MujocoBackend:
                 chunk.mj_arrays,
                 chunk.controller,
                 chunk.power,
+                chunk.rotor,
+                self.bemt,
+                self.timestep_s,
                 chunk.work,
                 chunk.arrival_s,
                 chunk.totals,

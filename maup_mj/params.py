@@ -25,11 +25,14 @@ STANDARD_GRAVITY = 9.80665
 """m/s^2. Used only to derive the nominal vehicle mass from the 20 N weight of Table I;
 simulations take gravity from the compiled MuJoCo model."""
 
-ROTOR_MODELS: tuple[str, ...] = ("momentum-constant-speed", "momentum-fixed-pitch")
-"""Rotor models of the MuJoCo backend: momentum theory with the rotor speed held at its hover
-value (eq. 4's assumption) or following thrust as on a fixed-pitch propeller."""
+ROTOR_MODELS: tuple[str, ...] = ("bemt", "momentum-fixed-pitch", "momentum-constant-speed")
+"""Rotor models of the MuJoCo backend (docs/physics.md): ``bemt``, the vehicle's fixed-pitch
+propeller by blade-element momentum theory on a brushless motor and ESC (forces from the
+inflow each hub sees, electrical power); and the two momentum-theory reference modes, thrust
+from the actuators with power from eq. 4's terms, rotor speed held at its hover value (eq. 4's
+assumption) or following thrust as on a fixed-pitch propeller."""
 
-DEFAULT_ROTOR_MODEL = "momentum-constant-speed"
+DEFAULT_ROTOR_MODEL = "bemt"
 """Rotor model of the MuJoCo backend unless one is given."""
 
 BoundaryRule = Literal["terminate", "hover"]

@@ -1,10 +1,9 @@
-"""The compiled slot loop (fused_slot_kernel) flies the same slots as the Python loops.
+"""The compiled slot loop (fused_slot_kernel), the only slot loop of the MuJoCo backend.
 
-Three implementations of :meth:`MujocoBackend.fly_slot` are compared: the default compiled
-loop (one kernel call per physics chunk and observer segment, MuJoCo stepped from compiled
-code), the Python loop over the same numba kernels (``_fused_slot = False``, which must agree
-bit for bit in the physics state) and the Python loop over the NumPy reference classes
-(``compiled=False``, to ~1e-9).
+Properties checked: results do not depend on the number of threads or on where observers
+split a slot; divergence is reported with the failing world, drone and time; the kernel
+validates its index tables; and the loop flies the slots it is given. The compiled controller
+is checked against the NumPy oracle in tests/test_compiled.py.
 """
 
 from __future__ import annotations
@@ -40,21 +39,14 @@ ACTIVE = np.array(
 )
 
 
-def _implementation(backend: MujocoBackend, name: str) -> MujocoBackend:
-    if name == "python-compiled":
-        backend._fused_slot = False
-    assert backend._fused_slot == (name == "fused")
-    return backend
-
-
 def _fly(
-    name: str,
     *,
     wind_mps: tuple[float, float, float] = (3.0, -1.5, 0.0),
     observer_period_s: float | None = 0.1,
     power_every_physics_step: bool = False,
     threads: int = 1,
     slots: int = 3,
+    rotor_model: str = "momentum-constant-speed",
 ) -> tuple[list[SlotResult], list[float], np.ndarray, np.ndarray]:
     """Fly ``slots`` slots of 3 worlds x 2 drones in 3 physics chunks (one world each).
 
@@ -65,12 +57,11 @@ def _fly(
         TWO_UAVS,
         3,
         drones_per_model=2,
-        compiled=name != "numpy",
         wind_mps=wind_mps,
+        rotor_model=rotor_model,
         power_every_physics_step=power_every_physics_step,
         threads=threads,
     )
-    _implementation(backend, name)
     assert backend.n_physics_models == 3
     start = np.array([[100.0, 100.0], [150.0, 100.0]]) + np.array([[[0.0, 0.0]], [[0.0, 40.0]]])
     start = np.concatenate([start, start[:1] + np.array([60.0, 0.0])])
@@ -118,39 +109,27 @@ def _assert_same_slots(
             )
 
 
-@pytest.fixture(scope="module")
-def fused_run() -> tuple[list[SlotResult], list[float], np.ndarray, np.ndarray]:
-    return _fly("fused")
+@pytest.fixture(scope="module", params=["momentum-constant-speed", "bemt"])
+def fused_run(request) -> tuple[list[SlotResult], list[float], np.ndarray, np.ndarray]:
+    return request.param, _fly(rotor_model=request.param)
 
 
-def test_fused_loop_equals_numpy_reference(fused_run) -> None:
-    """Hops, holds, inactive drones, wind and an observer over 3 slots, to ~1e-9."""
-    results, times, seen, qpos = fused_run
-    ref_results, ref_times, ref_seen, ref_qpos = _fly("numpy")
-    _assert_same_slots(results, ref_results, RTOL)
-    np.testing.assert_allclose(times, ref_times, rtol=0, atol=1e-12)
+def test_fused_loop_flies_the_slots(fused_run) -> None:
+    """Hops, holds, inactive drones, wind and an observer over 3 slots."""
+    _, (results, times, seen, qpos) = fused_run
     assert len(times) == 3 * 40
-    np.testing.assert_allclose(seen, ref_seen, rtol=0, atol=ATOL)
-    np.testing.assert_allclose(qpos, ref_qpos, rtol=0, atol=ATOL)
+    assert np.all(np.isfinite(seen)) and np.all(np.isfinite(qpos))
     # The slots did fly: hops in flight energy, inactive drones report zeros.
     assert results[0].energy_flight_j[0, 0] > 100.0
     assert np.all(results[0].energy_j[1, 0] == 0.0)
     assert results[0].extras["peak_tilt_deg"][0, 0] > 10.0
 
 
-def test_fused_loop_equals_python_loop_bit_for_bit(fused_run) -> None:
-    """Same kernels, same operation order: identical physics state, totals to rounding."""
-    results, times, seen, qpos = fused_run
-    loop_results, loop_times, loop_seen, loop_qpos = _fly("python-compiled")
-    np.testing.assert_array_equal(qpos, loop_qpos)
-    np.testing.assert_array_equal(seen, loop_seen)
-    assert times == loop_times
-    _assert_same_slots(results, loop_results, 0.0, 0.0)
-
-
 def test_threads_do_not_change_results(fused_run) -> None:
-    results, times, seen, qpos = fused_run
-    threaded, threaded_times, threaded_seen, threaded_qpos = _fly("fused", threads=2)
+    rotor_model, (results, times, seen, qpos) = fused_run
+    threaded, threaded_times, threaded_seen, threaded_qpos = _fly(
+        threads=2, rotor_model=rotor_model
+    )
     np.testing.assert_array_equal(qpos, threaded_qpos)
     np.testing.assert_array_equal(seen, threaded_seen)
     assert times == threaded_times
@@ -164,32 +143,16 @@ def test_threads_do_not_change_results(fused_run) -> None:
 )
 def test_observer_segments_split_control_periods(observer_period_s: float | None) -> None:
     """Segments ending inside a control period resume it (held commands, drag, wind)."""
-    fused = _fly("fused", observer_period_s=observer_period_s, slots=1)
-    loop = _fly("python-compiled", observer_period_s=observer_period_s, slots=1)
+    fused = _fly(observer_period_s=observer_period_s, slots=1)
+    loop = _fly(observer_period_s=None, slots=1)
     np.testing.assert_array_equal(fused[3], loop[3])
-    np.testing.assert_array_equal(fused[2], loop[2])
-    assert fused[1] == loop[1]
     physics_steps = 2000  # 4 s of 2 ms steps
     expected = 0 if observer_period_s is None else physics_steps // round(observer_period_s / 0.002)
     assert len(fused[1]) == expected
     _assert_same_slots(fused[0], loop[0], 0.0, 0.0)
 
 
-def test_power_every_physics_step_equals_numpy_reference() -> None:
-    fused = _fly("fused", power_every_physics_step=True, observer_period_s=None, slots=1)
-    reference = _fly("numpy", power_every_physics_step=True, observer_period_s=None, slots=1)
-    _assert_same_slots(fused[0], reference[0], RTOL)
-
-
-def test_calm_air_equals_numpy_reference() -> None:
-    fused = _fly("fused", wind_mps=(0.0, 0.0, 0.0), observer_period_s=None, slots=2)
-    reference = _fly("numpy", wind_mps=(0.0, 0.0, 0.0), observer_period_s=None, slots=2)
-    _assert_same_slots(fused[0], reference[0], RTOL)
-
-
-def test_fused_loop_is_the_default() -> None:
-    assert MujocoBackend(ONE_UAV)._fused_slot
-    assert not MujocoBackend(ONE_UAV, compiled=False)._fused_slot
+def test_threads_argument_is_checked() -> None:
     with pytest.raises(ValueError, match="threads"):
         MujocoBackend(ONE_UAV, threads=0)
 
@@ -197,10 +160,9 @@ def test_fused_loop_is_the_default() -> None:
 # ------------------------------------------------------------------------------ divergence
 
 
-def _diverge(name: str, poison: list[tuple[int, int]], gains: ControllerGains | None = None) -> str:
+def _diverge(poison: list[tuple[int, int]], gains: ControllerGains | None = None) -> str:
     """The error message of a slot whose drones (world, drone) in ``poison`` get NaN speed."""
-    backend = MujocoBackend(TWO_UAVS, 3, drones_per_model=2, compiled=name != "numpy", gains=gains)
-    _implementation(backend, name)
+    backend = MujocoBackend(TWO_UAVS, 3, drones_per_model=2, gains=gains)
     start = backend.reset(np.full((3, 2, 2), 100.0) + np.arange(2)[:, None] * 20.0)
     for world, drone in poison:
         chunk = backend._chunks[world]
@@ -212,28 +174,25 @@ def _diverge(name: str, poison: list[tuple[int, int]], gains: ControllerGains | 
 
 
 @pytest.mark.parametrize("poison", [[(2, 1)], [(2, 0), (1, 1)]], ids=["one", "two-chunks"])
-def test_non_finite_state_names_the_same_drone_as_the_reference(poison) -> None:
-    message = _diverge("fused", poison)
+def test_non_finite_state_names_the_first_drone(poison) -> None:
+    message = _diverge(poison)
     first_world, first_drone = min(poison)
     assert f"world {first_world}, drone {first_drone}" in message
     assert "non-finite position or velocity" in message
     assert "t = 0.000 s" in message
-    assert message == _diverge("numpy", poison)
 
 
-def test_tilt_divergence_gives_the_reference_message() -> None:
+def test_tilt_divergence_is_reported() -> None:
     gains = ControllerGains(
         attitude=AttitudeGains(kp_roll_pitch_per_s=200.0, max_rate_roll_pitch_radps=100.0)
     )
-    message = _diverge("fused", [], gains)
+    message = _diverge([], gains)
     assert "tilted past 90 deg" in message
-    assert message == _diverge("python-compiled", [], gains)
-    assert message == _diverge("numpy", [], gains)
 
 
 def test_mujoco_warning_raised_inside_the_kernel_is_reported() -> None:
     """A warning counted while the kernel steps (a bad control) surfaces at the slot end."""
-    backend = MujocoBackend(ONE_UAV)
+    backend = MujocoBackend(ONE_UAV, rotor_model="momentum-constant-speed")
     start = backend.reset(np.array([[[100.0, 100.0]]]))
 
     def poison_controls(t_s: float) -> None:
@@ -273,10 +232,14 @@ def test_kernel_rejects_an_index_outside_mjdata() -> None:
             0.01,
             backend.wind_mps,
             0.0,
+            1.5,
             layout,
             chunk.mj_arrays,
             chunk.controller,
             chunk.power,
+            chunk.rotor,
+            backend.bemt,
+            backend.timestep_s,
             chunk.work,
             chunk.arrival_s,
             chunk.totals,
@@ -288,14 +251,16 @@ def test_kernel_rejects_an_index_outside_mjdata() -> None:
 
 def test_mj_step_address_is_the_bindings_mj_step() -> None:
     """Stepping through the address equals mujoco.mj_step bit for bit (MjData state)."""
-    datas = []
-    for fused in (True, False):
-        backend = MujocoBackend(ONE_UAV)
-        backend._fused_slot = fused
-        start = backend.reset(np.array([[[100.0, 100.0]]]))
-        backend.fly_slot(start[..., :2] + np.array([8.0, -3.0]), np.ones((1, 1), bool))
-        datas.append(backend.data)
+    import mujoco
+
+    from maup_mj.vehicle import load_quadrotor_model
+
+    model = load_quadrotor_model()
+    datas = [mujoco.MjData(model) for _ in range(2)]
+    for data in datas:
+        data.ctrl[:] = 5.0
+    for _ in range(10):
+        mujoco.mj_step(model, datas[0])
+        kernels.call_mj_step(kernels.mj_step_address(), model._address, datas[1]._address)
     for field in ("qpos", "qvel", "act", "qacc", "sensordata"):
         np.testing.assert_array_equal(getattr(datas[0], field), getattr(datas[1], field))
-    assert datas[0].time == datas[1].time == pytest.approx(4.0)
-    assert kernels.mj_step_address() == kernels.mj_step_address() > 0

@@ -10,6 +10,7 @@ import pytest
 from maup_mj.controllers.gains import AttitudeGains, ControllerGains
 
 from maup_mj.energy import slot_energy_j
+from maup_mj.mujoco_backend import MujocoBackend as _Backend
 from maup_mj.mujoco_backend import EXTRA_KEYS, MujocoBackend, SimulationDivergedError
 from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig, PowerParams
 from maup_mj.rotor_power import RotorPowerModel
@@ -18,6 +19,14 @@ from maup_mj.vehicle import yaw_moment_for_power
 
 ONE_UAV = MAUPConfig().with_scenario(n_uavs=1)
 TWO_UAVS = MAUPConfig()
+
+
+def _momentum_backend(*args, **kwargs) -> _Backend:
+    """The backend with the momentum rotor model whose invariants (hover power P0 + Pi,
+    thrust sensors, the energy audit) these tests check; the bemt rotor has its own tests."""
+    if "rotor_speed_mode" not in kwargs:
+        kwargs.setdefault("rotor_model", "momentum-constant-speed")
+    return _Backend(*args, **kwargs)
 
 
 def _start(backend: MujocoBackend, xy: list[list[float]] | None = None) -> np.ndarray:
@@ -126,7 +135,7 @@ def test_bad_composition_arguments() -> None:
 
 @pytest.fixture(scope="module")
 def hover_run() -> tuple[MujocoBackend, list, np.ndarray]:
-    backend = MujocoBackend(TWO_UAVS)
+    backend = _momentum_backend(TWO_UAVS)
     start = _start(backend)
     thrust_sums = []
 
@@ -170,7 +179,7 @@ def test_hover_power_is_p0_plus_pi(hover_run) -> None:
 
 
 def test_observer_runs_on_its_own_clock() -> None:
-    backend = MujocoBackend(ONE_UAV)
+    backend = _momentum_backend(ONE_UAV)
     start = _start(backend)
     times: list[float] = []
     backend.fly_slot(start[..., :2], _all(backend), observer=times.append, observer_period_s=0.04)
@@ -185,7 +194,7 @@ def test_observer_runs_on_its_own_clock() -> None:
 
 @pytest.fixture(scope="module")
 def hop_40m() -> tuple[MujocoBackend, object]:
-    backend = MujocoBackend(ONE_UAV)
+    backend = _momentum_backend(ONE_UAV)
     start = _start(backend)
     target = start[..., :2] + np.array([40.0, 0.0])
     return backend, backend.fly_slot(target, _all(backend))
@@ -229,7 +238,7 @@ def test_warm_started_induced_velocity_matches_a_cold_solve(hop_40m) -> None:
 
 def test_energy_audit_thrust_work_equals_mechanical_energy_plus_drag() -> None:
     """Integral of sum_i T_i V_perp,i = delta (kinetic + potential) + drag loss, within 1 %."""
-    backend = MujocoBackend(ONE_UAV)
+    backend = _momentum_backend(ONE_UAV)
     _start(backend)
     # Start 10 m below the scenario altitude: the slot is a 30 m hop with a 10 m climb.
     data, swarm = backend.data, backend.swarm
@@ -256,7 +265,7 @@ def test_power_sampling_rate_does_not_matter() -> None:
     """Once per control period (the default) vs after every physics step."""
     energies = []
     for every_step in (False, True):
-        backend = MujocoBackend(ONE_UAV, power_every_physics_step=every_step)
+        backend = _momentum_backend(ONE_UAV, power_every_physics_step=every_step)
         start = _start(backend)
         energies.append(
             backend.fly_slot(start[..., :2] + np.array([30.0, 0.0]), _all(backend)).energy_j
@@ -267,7 +276,7 @@ def test_power_sampling_rate_does_not_matter() -> None:
 def test_same_inputs_give_identical_trajectories() -> None:
     runs = []
     for _ in range(2):
-        backend = MujocoBackend(TWO_UAVS, 2)
+        backend = _momentum_backend(TWO_UAVS, 2)
         start = _start(backend)
         result = backend.fly_slot(start[..., :2] + np.array([25.0, -10.0]), np.ones((2, 2), bool))
         runs.append((result, np.array(backend.data.qpos), np.array(backend.data.act)))
@@ -282,14 +291,14 @@ def test_same_inputs_give_identical_trajectories() -> None:
 def test_physics_chunks_equal_one_model() -> None:
     results = []
     for per_model in (2, None):
-        backend = MujocoBackend(TWO_UAVS, 3, drones_per_model=per_model)
+        backend = _momentum_backend(TWO_UAVS, 3, drones_per_model=per_model)
         assert backend.n_physics_models == (3 if per_model else 1)
         start = _start(backend)
         target = start[..., :2] + np.array([[[20.0, 0.0]], [[0.0, 15.0]], [[-5.0, 5.0]]])
         results.append(backend.fly_slot(target, np.ones((3, 2), bool)))
     np.testing.assert_allclose(results[0].position_m, results[1].position_m, rtol=0, atol=1e-9)
     np.testing.assert_allclose(results[0].energy_j, results[1].energy_j, rtol=1e-12)
-    chunked = MujocoBackend(TWO_UAVS, 3, drones_per_model=2)
+    chunked = _momentum_backend(TWO_UAVS, 3, drones_per_model=2)
     # Names carry the batch-wide world index in every chunk.
     last = chunked.models[2]
     assert last.body(int(chunked._chunks[2].swarm.body_ids[0, 1])).name == (
@@ -297,26 +306,59 @@ def test_physics_chunks_equal_one_model() -> None:
     )
 
 
-def test_compiled_hot_path_equals_numpy_reference() -> None:
-    """The numba kernels (default) and the NumPy classes fly the same slots."""
-    results = []
-    for compiled in (True, False):
-        backend = MujocoBackend(TWO_UAVS, 2, compiled=compiled)
-        start = _start(backend)
-        target = start[..., :2] + np.array(
-            [[[30.0, 10.0], [-12.0, 0.0]], [[0.0, 0.0], [5.0, 25.0]]]
-        )
-        results.append(backend.fly_slot(target, np.array([[True, True], [False, True]])))
-    fast, reference = results
-    np.testing.assert_allclose(fast.position_m, reference.position_m, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.energy_flight_j, reference.energy_flight_j, rtol=1e-9)
-    np.testing.assert_allclose(fast.energy_hover_j, reference.energy_hover_j, rtol=1e-9)
-    for key in EXTRA_KEYS:
-        np.testing.assert_allclose(fast.extras[key], reference.extras[key], rtol=1e-9, atol=1e-9)
+def test_bemt_hover_shaft_power_is_the_propeller_hover_point() -> None:
+    """Consistency check: hovering on the bemt rotor costs the tabulated propeller's hover
+    shaft power (4 x Q Omega at m g / 4), and the battery pays more than the shaft gets."""
+    from maup_mj.bemt import hover_point, load_propeller
+
+    backend = MujocoBackend(ONE_UAV, rotor_model="bemt")
+    start = backend.reset(np.array([[[100.0, 100.0]]]))
+    result = backend.fly_slot(start[..., :2], np.ones((1, 1), bool))
+    point = hover_point(load_propeller(), backend.vehicle.hover_thrust_n)
+    shaft_w = result.extras["energy_shaft_j"][0, 0] / ONE_UAV.scenario.slot_s
+    assert shaft_w == pytest.approx(4.0 * point.power_w, rel=0.01)
+    electrical_w = result.energy_j[0, 0] / ONE_UAV.scenario.slot_s
+    assert shaft_w < electrical_w < 2.0 * shaft_w
+    assert result.extras["energy_electrical_j"][0, 0] == pytest.approx(result.energy_j[0, 0])
+    np.testing.assert_allclose(result.position_m, start, atol=0.02)
+
+
+def test_bemt_hop_reaches_the_waypoint() -> None:
+    backend = MujocoBackend(ONE_UAV, rotor_model="bemt")
+    start = backend.reset(np.array([[[100.0, 100.0]]]))
+    result = backend.fly_slot(start[..., :2] + np.array([30.0, 0.0]), np.ones((1, 1), bool))
+    # The reference arrives (triangle profile, 2 sqrt(d / a_max) = 3.46 s); the vehicle on its
+    # motors lags it by the rotor-speed response, so only the reference arrival is exact.
+    assert result.extras["arrival_time_s"][0, 0] == pytest.approx(2.0 * math.sqrt(3.0), abs=0.01)
+    assert result.extras["residual_distance_m"][0, 0] == 0.0
+    assert result.position_m[0, 0, 0] == pytest.approx(130.0, abs=1.0)
+    assert result.extras["peak_tilt_deg"][0, 0] > 10.0
+
+
+@pytest.mark.parametrize("mode", ["stop", "through"])
+def test_reference_velocity_is_continuous_across_slots(mode: str) -> None:
+    """Straight 40 m hops at V = 10 m/s: no reference speed jump at any slot boundary (one
+    control period of acceleration at most); in through mode the waypoints are reached at
+    the slot ends after the first (which starts from rest)."""
+    config = ONE_UAV.with_scenario(speed_mps=10.0)
+    backend = MujocoBackend(config, rotor_model="momentum-constant-speed", waypoint_mode=mode)
+    position = backend.reset(np.array([[[50.0, 100.0]]]))
+    reached = []
+    for _ in range(4):
+        result = backend.fly_slot(position[..., :2] + np.array([40.0, 0.0]), np.ones((1, 1), bool))
+        assert result.extras["reference_speed_jump_mps"][0, 0] <= 0.1
+        reached.append(result.extras["waypoint_reached"][0, 0])
+        position = result.position_m
+    if mode == "through":
+        assert reached[1:] == [1.0, 1.0, 1.0]
+    else:
+        # d / V + V / a_max = 5 s > tau: a stop-mode 40 m hop at 10 m/s never finishes.
+        assert reached == [0.0, 0.0, 0.0, 0.0]
+        assert result.extras["residual_distance_m"][0, 0] > 0.5
 
 
 def test_inactive_uavs_hover_and_report_zeros() -> None:
-    backend = MujocoBackend(TWO_UAVS)
+    backend = _momentum_backend(TWO_UAVS)
     start = _start(backend)
     active = np.array([[True, False]])
     result = backend.fly_slot(start[..., :2] + np.array([20.0, 0.0]), active)
@@ -329,8 +371,8 @@ def test_inactive_uavs_hover_and_report_zeros() -> None:
 
 
 def test_wind_costs_power_and_is_held_against() -> None:
-    calm = MujocoBackend(ONE_UAV)
-    windy = MujocoBackend(ONE_UAV, wind_mps=(6.0, 0.0, 0.0))
+    calm = _momentum_backend(ONE_UAV)
+    windy = _momentum_backend(ONE_UAV, wind_mps=(6.0, 0.0, 0.0))
     for backend in (calm, windy):
         _start(backend)
         backend.fly_slot(np.array([[[100.0, 100.0]]]), _all(backend))  # settle
@@ -348,7 +390,7 @@ def test_wind_costs_power_and_is_held_against() -> None:
 
 
 def test_non_finite_state_raises() -> None:
-    backend = MujocoBackend(TWO_UAVS)
+    backend = _momentum_backend(TWO_UAVS)
     start = _start(backend)
     backend.data.qvel[backend.swarm.qvel_index[0, 1, 0]] = np.nan
     with pytest.raises(SimulationDivergedError, match=r"world 0, drone 1 \('drone_1/'\)"):
@@ -359,7 +401,7 @@ def test_unstable_attitude_loop_raises() -> None:
     gains = ControllerGains(
         attitude=AttitudeGains(kp_roll_pitch_per_s=200.0, max_rate_roll_pitch_radps=100.0)
     )
-    backend = MujocoBackend(ONE_UAV, gains=gains)
+    backend = _momentum_backend(ONE_UAV, gains=gains)
     start = _start(backend)
     with pytest.raises(SimulationDivergedError, match="tilted past 90 deg") as error:
         backend.fly_slot(start[..., :2] + np.array([10.0, 0.0]), _all(backend))
@@ -368,7 +410,7 @@ def test_unstable_attitude_loop_raises() -> None:
 
 
 def test_mujoco_warning_raises() -> None:
-    backend = MujocoBackend(ONE_UAV)
+    backend = _momentum_backend(ONE_UAV)
     start = _start(backend)
     backend.data.ctrl[0] = np.nan  # MuJoCo zeroes a bad control and counts a warning
     mujoco.mj_step(backend.model, backend.data)
@@ -402,11 +444,11 @@ def test_mujoco_warning_raises() -> None:
 )
 def test_bad_construction_arguments(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        MujocoBackend(TWO_UAVS, **kwargs)
+        _momentum_backend(TWO_UAVS, **kwargs)
 
 
 def test_bad_slot_arguments() -> None:
-    backend = MujocoBackend(TWO_UAVS)
+    backend = _momentum_backend(TWO_UAVS)
     with pytest.raises(ValueError, match="reset"):
         backend.fly_slot(np.zeros((1, 2, 2)), _all(backend))
     with pytest.raises(ValueError, match="start_xy_m"):

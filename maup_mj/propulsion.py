@@ -1,0 +1,139 @@
+"""The vehicle's propulsion unit for ``rotor_model="bemt"``: propeller table, motor, packing.
+
+One :class:`Propulsion` holds what the compiled slot loop needs to fly the blade-element
+rotor on its motor: the rotor coefficient table of the propeller (:mod:`maup_mj.bemt`), the
+packed motor + ESC constants (:mod:`maup_mj.motor`) and the static hover point. Building the
+table solves the blade-element model on a 101 x 57 grid (tens of seconds), so tables are
+cached in memory and on disk (``$MAUP_MJ_CACHE`` or ``~/.cache/maup-mj``), keyed by a hash of
+the propeller file, the grid and the solver version; the disk copy is written to a temporary
+file and renamed, so an interrupted build never leaves a corrupt cache.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import inspect
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from maup_mj import bemt
+from maup_mj.motor import MotorParams, load_motor_params, pack_motor_params
+
+_TABLE_ARRAYS = ("ct", "cq", "ch")
+
+
+def cache_dir() -> Path:
+    """Folder of the rotor-table cache (``$MAUP_MJ_CACHE`` or ``~/.cache/maup-mj``)."""
+    root = os.environ.get("MAUP_MJ_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "maup-mj"
+
+
+def _table_key(propeller_file: Path) -> str:
+    digest = hashlib.sha256()
+    digest.update(propeller_file.read_bytes())
+    digest.update(inspect.getsource(bemt).encode())  # any solver change rebuilds the table
+    return digest.hexdigest()[:16]
+
+
+@functools.cache
+def rotor_table(propeller_file: Path = bemt.DEFAULT_PROPELLER_FILE) -> bemt.RotorTable:
+    """The default-grid rotor table of a propeller file, built once and cached on disk."""
+    propeller = bemt.load_propeller(propeller_file)
+    path = cache_dir() / f"rotor_table_{_table_key(Path(propeller_file))}.npz"
+    if path.exists():
+        try:
+            with np.load(path) as stored:
+                meta = json.loads(str(stored["meta"]))
+                arrays = {name: np.ascontiguousarray(stored[name]) for name in _TABLE_ARRAYS}
+            return bemt.RotorTable(**arrays, **meta)
+        except (OSError, KeyError, ValueError, TypeError):
+            pass  # unreadable or outdated cache: rebuild it below
+    table = bemt.build_rotor_table(propeller)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {
+        f.name: getattr(table, f.name)
+        for f in dataclasses.fields(table)
+        if f.name not in _TABLE_ARRAYS and f.name != "interpolation_error"
+    }
+    handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            np.savez(stream, meta=json.dumps(meta), **{n: getattr(table, n) for n in _TABLE_ARRAYS})
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return table
+
+
+@dataclass(frozen=True)
+class Propulsion:
+    """Propeller table and motor of every rotor of the vehicle.
+
+    Attributes:
+        table: Rotor coefficient table of the propeller.
+        motor: Motor + ESC + battery constants.
+        air_density_kgpm3: Air density of the flight [kg/m^3].
+        hover_thrust_n: Per-rotor thrust in hover m g / 4 [N].
+    """
+
+    table: bemt.RotorTable
+    motor: MotorParams
+    air_density_kgpm3: float
+    hover_thrust_n: float
+
+    @classmethod
+    def default(cls, air_density_kgpm3: float, hover_thrust_n: float) -> Propulsion:
+        """The vehicle's propeller (:data:`maup_mj.bemt.DEFAULT_PROPELLER_FILE`) and motor."""
+        return cls(rotor_table(), load_motor_params(), air_density_kgpm3, hover_thrust_n)
+
+    @property
+    def static_ct(self) -> float:
+        """C_T of the table at zero inflow [-]."""
+        thrust, _, _ = self.table.loads(1.0, 0.0, 0.0, self.air_density_kgpm3)
+        radius = self.table.radius_m
+        return thrust / (self.air_density_kgpm3 * np.pi * radius**4)
+
+    @property
+    def hover_speed_radps(self) -> float:
+        """Rotor speed giving the hover thrust in still air [rad/s] (from the table)."""
+        radius = self.table.radius_m
+        return float(
+            np.sqrt(
+                self.hover_thrust_n / (self.air_density_kgpm3 * np.pi * radius**4 * self.static_ct)
+            )
+        )
+
+    def grid(self) -> np.ndarray:
+        """The grid array of :func:`maup_mj.compiled.fused_slot_kernel` (BEMT_* columns)."""
+        from maup_mj import compiled
+
+        grid = np.zeros(compiled.BEMT_GRID_WIDTH)
+        grid[compiled.BEMT_MU_Z_MIN] = self.table.mu_z_min
+        grid[compiled.BEMT_MU_Z_STEP] = self.table.mu_z_step
+        grid[compiled.BEMT_MU_X_MIN] = self.table.mu_x_min
+        grid[compiled.BEMT_MU_X_STEP] = self.table.mu_x_step
+        grid[compiled.BEMT_AIR_DENSITY] = self.air_density_kgpm3
+        grid[compiled.BEMT_RADIUS] = self.table.radius_m
+        grid[compiled.BEMT_HOVER_CT] = self.static_ct
+        return grid
+
+    def motor_array(self) -> np.ndarray:
+        """Packed motor constants (:func:`maup_mj.motor.pack_motor_params`)."""
+        return pack_motor_params(self.motor)
+
+    def describe(self) -> dict[str, object]:
+        """Propeller, motor and hover point for reports (JSON-ready)."""
+        return {
+            "propeller": self.table.propeller_name,
+            "radius_m": self.table.radius_m,
+            "motor": json.loads(json.dumps(self.motor.__dict__, default=str)),
+            "hover_speed_radps": self.hover_speed_radps,
+        }
