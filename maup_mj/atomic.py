@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import json
 import os
 import secrets
@@ -63,6 +64,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
     Raises:
         FileNotFoundError: the block finished without creating the temporary file.
+        OSError: as raised by the writer, but naming ``path`` instead of the temporary file.
     """
     target = Path(path)
     ensure_folder(target.parent)
@@ -70,9 +72,15 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield temporary
         if not temporary.exists():
-            raise FileNotFoundError(f"nothing was written for {str(target)!r}")
+            raise FileNotFoundError(errno.ENOENT, "nothing was written", str(target))
         _fsync(temporary)
         os.replace(temporary, target)
+    except OSError as error:
+        with contextlib.suppress(OSError):
+            temporary.unlink()
+        if error.filename in (None, str(temporary), temporary) and error.errno is not None:
+            raise OSError(error.errno, error.strerror or str(error), str(target)) from error
+        raise
     except BaseException:
         with contextlib.suppress(OSError):
             temporary.unlink()

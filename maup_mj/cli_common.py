@@ -130,9 +130,16 @@ def seed_argument(text: str) -> int:
 
 
 def print_json(obj: Any) -> None:
-    """Print one JSON object on stdout."""
-    json.dump(obj, sys.stdout, indent=2, sort_keys=False)
-    sys.stdout.write("\n")
+    """Print one JSON object on stdout; always valid JSON.
+
+    Raises:
+        maup_mj.finite.NonFiniteError: ``obj`` holds NaN or an infinity (naming its key);
+            nothing is printed.
+    """
+    from maup_mj.finite import check_result
+
+    check_result(obj, "output")
+    sys.stdout.write(json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
 def add_energy_model_argument(parser: argparse.ArgumentParser) -> None:

@@ -33,6 +33,9 @@ the video renderer and the training loop's evaluation (:class:`ActorPolicy`).
 
 from __future__ import annotations
 
+import errno
+import os
+import shutil
 import subprocess
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -56,6 +59,8 @@ from maup_mj.task import Layout, observation_layout, state_layout
 if TYPE_CHECKING:
     from maup_mj.task import BatchedMAUPEnv
 
+DISK_FULL_BYTES = 16 * 1024 * 1024
+"""Free space below which a failed ``torch.save`` is reported as a full disk [bytes]."""
 CHECKPOINT_FORMAT = "maup-mj-policy"
 CHECKPOINT_VERSION = 1
 ALGOS = ("maup", "ddpg")
@@ -156,7 +161,14 @@ def save_checkpoint(path: str | Path, checkpoint: dict[str, Any]) -> Path:
     validate_checkpoint(checkpoint)
     path = Path(path)
     with atomic_path(path) as temporary:
-        torch.save(checkpoint, temporary)
+        try:
+            torch.save(checkpoint, temporary)
+        except RuntimeError as error:  # torch reports a failed write ("unexpected pos") so
+            free = shutil.disk_usage(path.parent).free
+            code = errno.ENOSPC if free < DISK_FULL_BYTES else errno.EIO
+            raise OSError(
+                code, f"{os.strerror(code)} ({_short_reason(error)})", str(path)
+            ) from None
     return path
 
 
