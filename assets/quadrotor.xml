@@ -82,6 +82,10 @@
 
       <!-- Downward-looking camera: looks along -z of the body, image up = body +x. -->
       <camera name="down" pos="0 0 -0.04" xyaxes="0 -1 0 1 0 0" fovy="40"/>
+      <!-- Gimbal-stabilised nadir camera (mode="track"): follows the body's position but keeps
+           its world orientation, straight down with image up = world +x, however the UAV
+           tilts. The default camera for rendering and footprints. -->
+      <camera name="nadir" mode="track" pos="0 0 -0.04" xyaxes="0 -1 0 1 0 0" fovy="40"/>
     </body>
   </worldbody>
 

@@ -135,7 +135,7 @@ class TrafficMonitor:
         scenario: ScenarioParams,
         traffic: TrafficModel | None,
         model: mujoco.MjModel,
-        camera_name: str = "drone_0/down",
+        camera_name: str = "drone_0/nadir",
         aspect: float = 4.0 / 3.0,
     ) -> TrafficMonitor:
         """Monitor whose footprint is that of camera ``camera_name`` of a compiled model

@@ -33,9 +33,10 @@ from dm_control import mjcf
 
 from maup_mj.params import ScenarioParams
 from maup_mj.traffic import CAR, VEHICLE_CLASSES, HighwayLayout, TrafficModel
+from maup_mj.vehicle import ASSETS_DIR
 
-TEXTURE_DIR = Path(__file__).resolve().parents[1] / "assets" / "textures"
-"""Generated textures (``assets/generate_textures.py``)."""
+TEXTURE_DIR = ASSETS_DIR / "textures"
+"""Generated textures (``assets/generate_textures.py``; package data of a wheel)."""
 
 OVERVIEW_CAMERA = "overview"
 CHASE_CAMERA = "chase"

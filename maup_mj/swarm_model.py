@@ -30,6 +30,7 @@ from maup_mj.params import PowerParams
 from maup_mj.vehicle import (
     BODY_NAME,
     CAMERA_NAME,
+    CAMERA_NAMES,
     IMU_SITE,
     JOINT_NAME,
     N_ROTORS,
@@ -88,7 +89,7 @@ class SwarmModel:
         actuator_ids: Motor ids, (B, M, 4).
         act_index: Actuator-state (lagged thrust) indices, (B, M, 4).
         thrust_site_ids: Rotor hub site ids, (B, M, 4).
-        camera_ids: Downward camera ids, (B, M).
+        camera_ids: Ids of the gimbal-stabilised nadir cameras (``CAMERA_NAME``), (B, M).
         velocimeter_index: sensordata indices of the rotor-hub velocimeters, (B, M, 4, 3).
         thrust_sensor_index: sensordata indices of the motor actuatorfrc sensors, (B, M, 4).
         gyro_index: sensordata indices of the IMU gyro, (B, M, 3).
@@ -178,7 +179,8 @@ def _drone_spec(power: PowerParams, camera_fovy_deg: float | None) -> tuple[mujo
     if camera_fovy_deg is not None:
         if not (np.isfinite(camera_fovy_deg) and 0.0 < camera_fovy_deg < 180.0):
             raise ValueError(f"camera_fovy_deg must be in (0, 180) deg, got {camera_fovy_deg!r}")
-        spec.camera(CAMERA_NAME).fovy = float(camera_fovy_deg)
+        for name in CAMERA_NAMES:
+            spec.camera(name).fovy = float(camera_fovy_deg)
     # The free joint qpos is the body origin; keep it at the centre of mass.
     spec.body(BODY_NAME).pos = [0.0, 0.0, 0.0]
     return spec, yaw_moment
@@ -212,8 +214,8 @@ def build_swarm(
         arena: Static scenery: ``None`` (a ground plane and a light), a
             ``dm_control.mjcf.RootElement`` or a :class:`mujoco.MjSpec` (copied, not changed).
             It may not set physics options that conflict with the quadrotor's.
-        camera_fovy_deg: Vertical field of view of every downward camera [deg]; ``None``
-            keeps the MJCF value.
+        camera_fovy_deg: Vertical field of view of every downward camera (nadir and
+            body-fixed) [deg]; ``None`` keeps the MJCF value.
         spacing_m: Spacing of the drones' initial grid positions [m] (the backend places
             them on reset).
         first_world: Index of this model's first world in a larger batch split over several

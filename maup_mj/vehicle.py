@@ -11,6 +11,7 @@ the control range, the motor lag from the actuator dynamics and gravity from ``m
 
 from __future__ import annotations
 
+import importlib.resources
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,8 +22,23 @@ import numpy as np
 if TYPE_CHECKING:
     from maup_mj.controllers.vehicle import QuadrotorProperties
 
-ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
-"""Folder holding the MJCF models."""
+
+def _assets_dir() -> Path:
+    """The MJCF folder: package data ``maup_mj.assets`` of an installed wheel (pyproject maps
+    the top-level ``assets/`` there), else ``assets/`` beside the package (source checkout and
+    editable installs)."""
+    try:
+        # A namespace package (assets/ has no __init__.py): joinpath gives the real file.
+        packaged = importlib.resources.files("maup_mj.assets").joinpath("quadrotor.xml")
+    except ModuleNotFoundError:
+        packaged = None
+    if isinstance(packaged, Path) and packaged.is_file():
+        return packaged.parent
+    return Path(__file__).resolve().parent.parent / "assets"
+
+
+ASSETS_DIR = _assets_dir()
+"""Folder holding the MJCF models and textures (see :func:`_assets_dir`)."""
 
 QUADROTOR_XML = ASSETS_DIR / "quadrotor.xml"
 """The quadrotor model (MuJoCo Menagerie layout)."""
@@ -31,7 +47,12 @@ N_ROTORS = 4
 BODY_NAME = "quadrotor"
 JOINT_NAME = "root"
 IMU_SITE = "imu"
-CAMERA_NAME = "down"
+CAMERA_NAME = "nadir"
+"""The default downward camera: gimbal-stabilised (MuJoCo ``mode="track"``), straight down in
+the world frame whatever the attitude; used for rendering and the camera footprints."""
+BODY_CAMERA_NAME = "down"
+"""The body-fixed downward camera (looks along body -z, so it tilts with the UAV)."""
+CAMERA_NAMES = (CAMERA_NAME, BODY_CAMERA_NAME)
 
 
 _FILTER_DYNAMICS = (int(mujoco.mjtDyn.mjDYN_FILTER), int(mujoco.mjtDyn.mjDYN_FILTEREXACT))

@@ -50,6 +50,7 @@ from maup_mj.scene import (
     point_chase_camera,
 )
 from maup_mj.traffic import HighwayLayout, TrafficModel
+from maup_mj.vehicle import CAMERA_NAME
 
 if TYPE_CHECKING:
     from maup_mj.baselines import Policy
@@ -442,8 +443,8 @@ def road_start_xy_m(scenario: ScenarioParams, layout: HighwayLayout) -> np.ndarr
 
 
 def _down_cameras(model: mujoco.MjModel, n_uavs: int) -> list[str]:
-    """Each UAV's downward camera (``drone_{j}/down``), checked against the model."""
-    names = [f"drone_{j}/down" for j in range(n_uavs)]
+    """Each UAV's nadir camera (``drone_{j}/nadir``), checked against the model."""
+    names = [f"drone_{j}/{CAMERA_NAME}" for j in range(n_uavs)]
     missing = [n for n in names if n not in camera_names(model)]
     if missing:
         raise ValueError(f"model lacks downward camera(s) {missing}; it has {camera_names(model)}")

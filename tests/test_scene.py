@@ -263,9 +263,10 @@ def test_default_width_axis_matches_the_quadrotor_camera() -> None:
     model = mujoco.MjModel.from_xml_path(str(REPO / "assets" / "quadrotor.xml"))
     from maup_mj.monitoring import DEFAULT_WIDTH_AXIS
 
-    assert camera_width_axis(model, "down") == DEFAULT_WIDTH_AXIS
-    monitor = TrafficMonitor.from_camera(SCENARIO, None, model, "down", aspect=4.0 / 3.0)
-    assert monitor.fovy_deg == pytest.approx(float(model.cam_fovy[model.camera("down").id]))
-    assert monitor.width_axis == DEFAULT_WIDTH_AXIS
+    for camera in ("down", "nadir"):  # body-fixed and gimbal-stabilised: same view at yaw 0
+        assert camera_width_axis(model, camera) == DEFAULT_WIDTH_AXIS
+        monitor = TrafficMonitor.from_camera(SCENARIO, None, model, camera, aspect=4.0 / 3.0)
+        assert monitor.fovy_deg == pytest.approx(float(model.cam_fovy[model.camera(camera).id]))
+        assert monitor.width_axis == DEFAULT_WIDTH_AXIS
     with pytest.raises(ValueError, match="unknown camera"):
-        TrafficMonitor.from_camera(SCENARIO, None, model, "nadir")
+        TrafficMonitor.from_camera(SCENARIO, None, model, "no_such_camera")
