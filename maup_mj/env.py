@@ -159,6 +159,9 @@ class MAUPParallelEnv(ParallelEnv):
             raise RuntimeError("all agents are done; call reset() before step()")
         missing = [a for a in self.agents if a not in actions]
         unknown = [a for a in actions if a not in self.possible_agents]
+        done = [a for a in actions if a in self.possible_agents and a not in self.agents]
+        if done:  # issue 12: an action for an agent that has left is a caller error
+            raise ValueError(f"actions given for agents that are done {done}; live: {self.agents}")
         if missing or unknown:
             raise ValueError(
                 f"actions must be given for exactly the live agents {self.agents}; missing {missing}, unknown {unknown}"

@@ -493,3 +493,48 @@ def test_no_temporary_files_after_a_normal_run(tmp_path: Path) -> None:
     train(tiny(out, save_replay=True))
     assert atomic.leftovers(out) == []
     shutil.rmtree(out)
+
+
+def test_sigint_during_a_render_keeps_the_previous_video(tmp_path: Path) -> None:
+    video = tmp_path / "eval.mp4"
+    first = run_cli("render", "--slots", "1", "--size", "160x120", "--out", str(video))
+    if first.returncode != 0:
+        assert first.returncode == 2, first.stderr  # no OpenGL here: a one-line error
+        pytest.skip(f"no off-screen OpenGL: {one_error_line(first.stderr)}")
+    good = video.read_bytes()
+    argv = [*MAUP_MJ, "render", "--slots", "200", "--size", "160x120", "--out", str(video)]
+    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while not atomic.leftovers(tmp_path):  # the new video is being encoded
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "rendering did not start"
+            time.sleep(0.05)
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == EXIT_INTERRUPTED, stderr
+    assert "interrupted by SIGINT" in one_error_line(stderr)
+    assert video.read_bytes() == good
+    assert atomic.leftovers(tmp_path) == []
+
+
+def test_pettingzoo_step_rejects_actions_for_done_agents() -> None:
+    from maup_mj.env import MAUPParallelEnv
+
+    env = MAUPParallelEnv()
+    env.reset(seed=0)
+    out = np.array([1.0, 1.0, 1.0], dtype=np.float32)  # full distance towards the corner
+    for _ in range(50):
+        actions = {a: out if a == "uav_0" else np.zeros(3, np.float32) for a in env.agents}
+        _, _, terminated, _, _ = env.step(actions)
+        if terminated.get("uav_0"):
+            break
+    assert "uav_0" not in env.agents
+    live = {a: np.zeros(3, np.float32) for a in env.agents}
+    with pytest.raises(ValueError, match=r"agents that are done \['uav_0'\]"):
+        env.step({"uav_0": np.zeros(3, np.float32), **live})
+    env.step(live)  # the live agents alone still step
