@@ -216,6 +216,13 @@ class MAUPParallelEnv(ParallelEnv):
             self.agents = []
         return obs, rewards, terms, truncs, infos
 
+    def __getstate__(self) -> dict[str, Any]:
+        # Pickling and deep copies (SuperSuit's concat_vec_envs_v1) leave the renderer out:
+        # its GL context or figure is rebuilt by the next render().
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
     def state(self) -> np.ndarray:
         return self._state.copy()
 

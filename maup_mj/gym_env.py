@@ -116,6 +116,13 @@ class MAUPJointEnv(gym.Env):
             info_out,
         )
 
+    def __getstate__(self) -> dict[str, Any]:
+        # Pickling and deep copies (SuperSuit's concat_vec_envs_v1) leave the renderer out:
+        # its GL context or figure is rebuilt by the next render().
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
     def render(self) -> np.ndarray | None:
         """The current frame, (H, W, 3) uint8, or None when ``render_mode`` is None."""
         if self.render_mode is None:
