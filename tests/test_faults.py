@@ -287,11 +287,16 @@ def test_help_and_kinematic_commands_work_with_a_bogus_mujoco_gl(tmp_path: Path)
 
 @pytest.mark.parametrize("command", ["train", "prune", "export"])
 def test_out_under_a_regular_file_is_one_line(
-    tmp_path: Path, command: str, capsys: pytest.CaptureFixture
+    tmp_path: Path, command: str, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     checkpoint = tmp_path / "run" / "checkpoints" / "last.pt"
     if command != "train":
         train(tiny(tmp_path / "run"))
+
+    def work(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the output folder must be checked before the work")
+
+    monkeypatch.setattr("maup_mj.train.prune.prune_checkpoint", work)
     blocker = tmp_path / "file"
     blocker.write_text("keep me")
     out = str(blocker / "sub")
@@ -538,3 +543,15 @@ def test_pettingzoo_step_rejects_actions_for_done_agents() -> None:
     with pytest.raises(ValueError, match=r"agents that are done \['uav_0'\]"):
         env.step({"uav_0": np.zeros(3, np.float32), **live})
     env.step(live)  # the live agents alone still step
+
+
+# --------------------------------------------------------------------- 9 soak benchmark
+def test_soak_summary_measures_growth_after_warm_up() -> None:
+    from maup_mj.soak import rss_mib, summarise
+
+    samples = [(0.0, 100.0), (1.0, 180.0), (5.0, 185.0), (10.0, 190.0)]
+    summary = summarise(samples, 10_000, "episodes")
+    assert summary["rss_warm_mib"] == 180.0  # first sample at >= 10 % of the wall time
+    assert summary["growth_after_warmup_mib"] == 10.0
+    assert summary["rss_peak_mib"] == 190.0
+    assert 1.0 < rss_mib() < 1e6
