@@ -74,7 +74,7 @@ clean:
 SHIP := runs/ship
 policy: $(VENV)/.installed
 	$(BIN)/maup-mj train --algo maup --hidden 16 --speed 20 --episodes 480 --seed 1 \
-		--eval-every 160 --out $(SHIP)/pretrain --no-progress --no-tensorboard
+		--eval-every 160 --out $(SHIP)/pretrain --overwrite --no-progress --no-tensorboard
 	$(BIN)/maup-mj prune --checkpoint $(SHIP)/pretrain/checkpoints/best.pt --sparsity 0.8 \
 		--schedule gradual --steps 4 --finetune-episodes 320 --backend kinematic \
 		--seed 2 --out $(SHIP)/pruned_kinematic.pt

@@ -140,6 +140,16 @@ def select_gl_backend() -> str:
     )
 
 
+def _new_context(context_class: Any, width: int, height: int) -> Any:
+    """``context_class(width, height)``, with ``_context`` set before ``__init__`` runs, so
+    that when it fails (OSMesa missing) MuJoCo's ``__del__`` of the half-built context does
+    not print a second traceback after the one-line error."""
+    context = context_class.__new__(context_class)
+    context._context = None
+    context.__init__(width, height)
+    return context
+
+
 def _context_class(backend: str) -> Any:
     """The MuJoCo GL context class of ``backend``, checking PyOpenGL's platform."""
     platform = {"egl": "egl", "osmesa": "osmesa"}.get(backend)
@@ -285,7 +295,9 @@ class OffscreenRenderer:
         visual.global_.offheight = max(int(visual.global_.offheight), self.height)
         visual.quality.offsamples = self.settings.multisamples
         try:
-            self._gl_context = context_class(visual.global_.offwidth, visual.global_.offheight)
+            self._gl_context = _new_context(
+                context_class, visual.global_.offwidth, visual.global_.offheight
+            )
             self._gl_context.make_current()
             self._mjr_context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100)
         except Exception as error:

@@ -191,6 +191,24 @@ def test_failed_or_interrupted_render_keeps_the_previous_video(tmp_path: Path) -
         assert atomic.leftovers(tmp_path) == []
 
 
+@pytest.mark.parametrize("gl", ["osmesa", "egl"])
+def test_a_render_on_a_broken_gl_backend_keeps_the_previous_video(tmp_path: Path, gl: str) -> None:
+    video = tmp_path / "eval.mp4"
+    first = run_cli("render", "--slots", "1", "--size", "160x120", "--out", str(video))
+    if first.returncode != 0:
+        pytest.skip(f"no off-screen OpenGL here: {one_error_line(first.stderr)}")
+    good = video.read_bytes()
+    again = run_cli(
+        "render", "--slots", "1", "--size", "160x120", "--out", str(video), env={"MUJOCO_GL": gl}
+    )
+    if again.returncode == 0:
+        pytest.skip(f"MUJOCO_GL={gl} works on this machine")
+    assert again.returncode == 2
+    assert f"'{gl}' OpenGL context failed" in one_error_line(again.stderr)
+    assert video.read_bytes() == good
+    assert atomic.leftovers(tmp_path) == []
+
+
 # --------------------------------------------------------------------- 2 train, resume, replay
 def test_train_refuses_an_existing_run(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "run"
