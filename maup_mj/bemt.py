@@ -25,9 +25,10 @@ Method (see docs/rotor.md for the equations and the sources):
    the side force is zero by symmetry and is not returned.
 3. :func:`build_rotor_table` tabulates the coefficients ``C_T = T / (rho pi R^2 (Omega R)^2)``,
    ``C_Q = Q / (rho pi R^2 (Omega R)^2 R)``, ``C_H = H / (rho pi R^2 (Omega R)^2)`` on a uniform
-   grid of ``mu_z = V_perp / (Omega R)`` and ``mu_x = V_par / (Omega R)``. The airfoil polar is
-   Reynolds- and Mach-independent, so the coefficients depend only on ``(mu_z, mu_x)`` and the
-   table is exact for every rotor speed and density up to interpolation;
+   grid of ``mu_z = V_perp / (Omega R)`` and ``mu_x = V_par / (Omega R)``, solved at one
+   reference rotor speed (the 5 N hover speed). The direct solve has a Reynolds-dependent
+   polar (no Mach effect); the table assumes the coefficients Reynolds-independent, which
+   costs a few per cent away from the reference speed (measured in docs/rotor.md);
    :func:`rotor_loads_from_table` is the numba lookup (bilinear, clamped at the grid edges).
 
 No MuJoCo import here: the physics backend calls the numba lookup from its compiled loop.
@@ -49,7 +50,7 @@ INCH_M = 0.0254
 SEA_LEVEL_DENSITY_KGPM3 = 1.225
 SEA_LEVEL_KINEMATIC_VISCOSITY_M2PS = 1.4607e-5
 
-# Leishman, Principles of Helicopter Aerodynamics (2nd ed., 2006), sec. 2.14, empirical fit of the
+# Leishman, Principles of Helicopter Aerodynamics (2nd ed., 2006), ch. 2, empirical fit of the
 # measured induced velocity in the vortex-ring state, v_i / v_h = kappa + k1 x + k2 x^2 + k3 x^3
 # + k4 x^4 for -2 <= x = V_c / v_h <= 0. Leishman's kappa = 1.15 (the induced-power factor) is
 # replaced by 1 so the curve meets momentum theory at hover.
@@ -550,28 +551,50 @@ def _annulus_loads(
     polar: np.ndarray,
     sin_psi: np.ndarray,
     tip_loss: bool,
+    swirl_sign: float,
 ) -> tuple[float, float, float, float]:
     """(residual, dT, dQ, dH) of annulus ``r`` for loading ``w``; residual = BE - momentum.
 
     ``sin_psi`` holds sin(psi) of blade azimuths uniform over (-90, 90) deg: with an inflow
-    that is uniform in azimuth, psi and 180 deg - psi load the blade alike.
+    that is uniform in azimuth, psi and 180 deg - psi load the blade alike. ``swirl_sign``
+    0 neglects the swirl; +-1 adds a tangential induction a' with u_t = Omega r (1 +- a'),
+    a' / (1 +- a') = sigma c_t / (4 F sin(phi) cos(phi)) (see :func:`solve_bemt`).
     """
     v_i = _induced_velocity(w, v_perp, v_par)
     u_p = v_perp + v_i
     omega_r = omega * r
+    big_f = 1.0
+    if tip_loss:
+        sin_phi = abs(u_p) / math.sqrt(u_p * u_p + omega_r * omega_r)
+        big_f = _prandtl_factor(n_blades, r, radius, hub, sin_phi)
+    sigma_r = n_blades * chord / (2.0 * math.pi * r)
     d_t = 0.0
     d_q = 0.0
     d_h = 0.0
     n_psi = sin_psi.size
     for k in range(n_psi):
-        u_t = omega_r + v_par * sin_psi[k]
-        phi = math.atan2(u_p, u_t)
-        speed_sq = u_t * u_t + u_p * u_p
-        log_re = math.log(max(math.sqrt(speed_sq) * chord / nu, 1.0))
-        cl, cd = _polar_at(twist - phi, polar, log_re)
+        a_swirl = 0.0
+        n_iter = 1 if swirl_sign == 0.0 else 12
+        for _ in range(n_iter):
+            u_t = omega_r * (1.0 + swirl_sign * a_swirl) + v_par * sin_psi[k]
+            phi = math.atan2(u_p, u_t)
+            speed_sq = u_t * u_t + u_p * u_p
+            log_re = math.log(max(math.sqrt(speed_sq) * chord / nu, 1.0))
+            cl, cd = _polar_at(twist - phi, polar, log_re)
+            cphi = math.cos(phi)
+            sphi = math.sin(phi)
+            if swirl_sign != 0.0:
+                sc = sphi * cphi
+                k_t = (
+                    sigma_r * (cl * sphi + cd * cphi) / (4.0 * big_f * sc)
+                    if abs(sc) > 1e-8
+                    else 0.0
+                )
+                a_new = (
+                    k_t / (1.0 - swirl_sign * k_t) if abs(1.0 - swirl_sign * k_t) > 1e-8 else 0.0
+                )
+                a_swirl = 0.5 * a_swirl + 0.5 * min(max(a_new, -0.5), 0.5)
         q = 0.5 * rho * speed_sq * chord * dr
-        cphi = math.cos(phi)
-        sphi = math.sin(phi)
         d_t += q * (cl * cphi - cd * sphi)
         f_t = q * (cl * sphi + cd * cphi)
         d_q += f_t * r
@@ -580,10 +603,6 @@ def _annulus_loads(
     d_t *= scale
     d_q *= scale
     d_h *= scale
-    big_f = 1.0
-    if tip_loss:
-        sin_phi = abs(u_p) / math.sqrt(u_p * u_p + omega_r * omega_r)
-        big_f = _prandtl_factor(n_blades, r, radius, hub, sin_phi)
     momentum = 2.0 * rho * big_f * w * abs(w) * 2.0 * math.pi * r * dr
     return d_t - momentum, d_t, d_q, d_h
 
@@ -606,6 +625,7 @@ def _solve_annulus(
     polar: np.ndarray,
     sin_psi: np.ndarray,
     tip_loss: bool,
+    swirl_sign: float,
 ) -> tuple[float, float, float, float]:
     """Loading ``w`` [m/s] and (dT, dQ, dH) of one annulus.
 
@@ -633,6 +653,7 @@ def _solve_annulus(
         polar,
         sin_psi,
         tip_loss,
+        swirl_sign,
     )
     fa = _annulus_loads(a, *args)[0]
     fb = _annulus_loads(b, *args)[0]
@@ -706,6 +727,7 @@ def _rotor_loads_batch(
     nu: float,
     n_azimuth: int,
     tip_loss: bool,
+    swirl_sign: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Loads of many operating points; each annulus warm-starts from the previous point."""
     n = omega.size
@@ -739,6 +761,7 @@ def _rotor_loads_batch(
                 polar,
                 sin_psi,
                 tip_loss,
+                swirl_sign,
             )
             w_prev[j] = w
             thrust[i] += d_t
@@ -790,6 +813,7 @@ def solve_bemt(
     n_radial: int = 40,
     n_azimuth: int = 24,
     tip_loss: bool = True,
+    swirl_sign: float = 0.0,
 ) -> RotorLoads:
     """Solve the BEMT for one or many operating points (inputs broadcast together).
 
@@ -803,6 +827,10 @@ def solve_bemt(
         n_azimuth: Blade azimuth stations per revolution in edgewise flow (even; 1 station
             is used in axial flow).
         tip_loss: Apply Prandtl's tip and hub loss factor.
+        swirl_sign: 0 (default, the model) neglects the wake swirl, as helicopter BEMT
+            usually does. -1 adds the propeller tangential induction u_t = Omega r (1 - a');
+            +1 uses u_t = Omega r (1 + a'), the convention of dynbem's QuasiStaticBEM, and
+            exists only to cross-check that code.
 
     Returns:
         The loads, shaped like the broadcast inputs.
@@ -830,6 +858,7 @@ def solve_bemt(
         float(propeller.kinematic_viscosity_m2ps),
         int(n_azimuth),
         bool(tip_loss),
+        float(swirl_sign),
     )
     return RotorLoads(
         thrust_n=thrust.reshape(shape),
@@ -1120,7 +1149,7 @@ class RotorTable:
 DEFAULT_MU_Z_RANGE = (-0.5, 0.5)
 DEFAULT_MU_X_RANGE = (0.0, 1.4)
 DEFAULT_N_MU_Z = 101
-DEFAULT_N_MU_X = 57
+DEFAULT_N_MU_X = 113
 DEFAULT_REFERENCE_THRUST_N = 5.0
 
 
@@ -1138,7 +1167,7 @@ def build_rotor_table(
 ) -> RotorTable:
     """Tabulate C_T, C_Q, C_H of ``propeller`` on a uniform (mu_z, mu_x) grid.
 
-    The default grid (mu_z in [-0.5, 0.5] step 0.01, mu_x in [0, 1.4] step 0.025) covers
+    The default grid (mu_z in [-0.5, 0.5] step 0.01, mu_x in [0, 1.4] step 0.0125) covers
     +-12 m/s axial and 35 m/s edgewise speed down to half the hover rotor speed of the 5 N
     rotor (Omega R about 53 m/s at hover, 26 m/s at half speed) and resolves the vortex-ring
     region (mu_z from about -0.15 to 0 at hover loading) with 15 points.

@@ -280,8 +280,9 @@ def _dynbem_loads(
     )
     state = model.initial_rotor_state()
     if relax:
-        # Explicit harmonic-state steps go unstable above about 0.5 Omega dt; 0.12 is safe.
-        state = dynbem.relax_inflow(model, state, inputs, n_steps=2000, dt=0.12 / omega)
+        # The harmonic inflow states diverged at Omega dt = 0.65 and settled at 0.52; 0.3 is
+        # used, over 240 rotor radians, which settles the slow uniform state in descent too.
+        state = dynbem.relax_inflow(model, state, inputs, n_steps=800, dt=0.3 / omega)
     result, _ = model.compute_forces(inputs, state)
     force = np.asarray(result.F_world)
     return -float(force[2]), float(result.Q_spin), float(force[0])
@@ -327,7 +328,9 @@ def dynbem_check(
     Pairings (model options matched where dynbem allows):
 
     * axial flow outside the vortex-ring band vs QuasiStaticBEM, both with Prandtl tip and
-      hub loss (dynbem adds a tangential induction factor, this BEMT neglects swirl);
+      hub loss: once with this BEMT as shipped (it neglects swirl, dynbem adds a tangential
+      induction with u_t = Omega r (1 + a')), once with this BEMT run with dynbem's swirl
+      convention (``swirl_sign=+1``) as a like-for-like check of the two codes;
     * axial flow outside the band, vortex-ring band and edgewise flight vs Pitt-Peters
       relaxed to steady state, this BEMT without tip loss (Pitt-Peters has none). In edgewise
       flight Pitt-Peters has first-harmonic inflow driven by the hub moments, this BEMT an
@@ -361,6 +364,9 @@ def dynbem_check(
     v_perp = np.array([op["v_perp_mps"] for op in ops])
     v_par = np.array([op["v_par_mps"] for op in ops])
     with_loss = bemt.solve_bemt(frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth)
+    swirl_matched = bemt.solve_bemt(
+        frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth, swirl_sign=1.0
+    )
     no_loss = bemt.solve_bemt(
         frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth, tip_loss=False
     )
@@ -370,8 +376,9 @@ def dynbem_check(
         pairings = [("pitt_peters", models.pitt_peters, no_loss, True)]
         if op["regime"] == "axial":
             pairings.append(("quasi_static", models.quasi_static, with_loss, False))
+            pairings.append(("quasi_static_swirl", models.quasi_static, swirl_matched, False))
         for label, model, mine, relax in pairings:
-            key = (label, round(op["omega_radps"], 6))
+            key = (model is models.pitt_peters, round(op["omega_radps"], 6))
             if key not in hover_ref:
                 t_h, q_h, _ = _dynbem_loads(model, op["omega_radps"], 0.0, 0.0, rho, relax)
                 hover_ref[key] = (t_h, q_h)
@@ -401,9 +408,17 @@ def dynbem_check(
 def _dynbem_summary(points: list[dict[str, Any]]) -> list[dict[str, Any]]:
     groups = [
         (
-            "axial flow outside VRS vs QuasiStaticBEM (both with tip loss)",
+            "axial flow outside VRS vs QuasiStaticBEM (both with tip loss; BEMT as shipped, "
+            "no swirl)",
             "axial",
             "quasi_static",
+            DYNBEM_TOLERANCE_PCT,
+        ),
+        (
+            "axial flow outside VRS vs QuasiStaticBEM (both with tip loss; BEMT with dynbem's "
+            "swirl convention)",
+            "axial",
+            "quasi_static_swirl",
             DYNBEM_TOLERANCE_PCT,
         ),
         (
