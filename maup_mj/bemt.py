@@ -233,7 +233,8 @@ class PropellerGeometry:
         """Thrust-weighted solidity 3 int sigma(r) x^2 dx of the blade [-]."""
         x = np.linspace(self.hub_radius_m, self.radius_m, 400) / self.radius_m
         sigma = self.n_blades * self.chord_at(x * self.radius_m) / (math.pi * self.radius_m)
-        return float(3.0 * np.trapezoid(sigma * x**2, x))
+        f = sigma * x**2
+        return float(3.0 * np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(x)))
 
 
 @dataclass(frozen=True)
@@ -775,7 +776,7 @@ def _rotor_loads_batch(
 # ---------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RotorLoads:
     """Rotor loads from a BEMT solve (arrays broadcast from the inputs).
 
@@ -1067,7 +1068,7 @@ class InterpolationError:
     rms_torque_error_pct: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RotorTable:
     """Tabulated rotor coefficients on a uniform (mu_z, mu_x) grid.
 

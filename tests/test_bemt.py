@@ -191,3 +191,22 @@ def test_dynbem_check_outside_vortex_ring() -> None:
     assert pitt_peters_thrust["max_error_pct"] <= pitt_peters_thrust["tolerance_pct"]
     vrs = [c for c in checks if "vortex-ring band" in c["name"]]
     assert len(vrs) == 2 and all(math.isinf(c["tolerance_pct"]) for c in vrs)
+
+
+def test_lookup_is_callable_from_compiled_code(small_table, hover) -> None:
+    import numba
+
+    @numba.njit(cache=False)
+    def four_rotor_thrust(ct, cq, ch, z0, dz, x0, dx, omega, v_perp, v_par, rho, radius):
+        total = 0.0
+        for k in range(4):
+            t, _, _ = bemt.rotor_loads_from_table(
+                ct, cq, ch, z0, dz, x0, dx, omega[k], v_perp[k], v_par[k], rho, radius
+            )
+            total += t
+        return total
+
+    omega = np.full(4, hover.omega_radps)
+    zeros = np.zeros(4)
+    total = four_rotor_thrust(*small_table.arrays(), omega, zeros, zeros, RHO, small_table.radius_m)
+    assert total == pytest.approx(4.0 * hover.thrust_n, rel=1e-6)
