@@ -1,5 +1,6 @@
 """A built wheel is complete: installed (without the repository on ``sys.path``) it loads the
-MJCF and textures as package data and flies ``maup-mj eval --backend mujoco``.
+MJCF and textures as package data, flies ``maup-mj eval --backend mujoco`` and renders a
+short ``maup-mj render`` video.
 
 The wheel is built from a copy of the source tree and installed with ``pip --no-deps`` into
 a fresh virtual environment whose only extra import path is the site-packages folder of the
@@ -102,3 +103,24 @@ def test_wheel_flies_maup_mj_eval_on_mujoco(wheel_venv) -> None:
     summary = json.loads(result.stdout)
     assert summary["backend"] == "mujoco" and summary["episodes"] == 1
     assert summary["slots_flown"] == 2.0 and summary["energy_j"] > 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_wheel_renders_a_short_video(wheel_venv) -> None:
+    from maup_mj.rendering import GLBackendError, select_gl_backend
+
+    try:
+        select_gl_backend()
+    except GLBackendError as error:
+        pytest.skip(f"no off-screen OpenGL backend: {error}")
+    target, env, cwd = wheel_venv
+    _run(
+        [str(target / "bin" / "maup-mj"), "render", "--slots", "1", "--size", "160x120",
+         "--fps", "4", "--speedup", "4", "--out", "short.mp4"],
+        cwd, env,
+    )  # fmt: skip
+    summary = json.loads((cwd / "short.json").read_text())
+    assert (cwd / "short.mp4").stat().st_size > 0
+    assert summary["frames"] >= 2
+    assert summary["cameras"][:2] == ["overview", "drone_0/nadir"]
