@@ -154,7 +154,9 @@ def governor_acceleration(
         return a, -1.0
     ux, uy, uz = ex / d, ey / d, ez / d
     if through:
-        speed = min(through_speed_factor * cruise_speed, d / max(time_left_s, step_s))
+        if time_left_s <= 1e-9:
+            return (0.0, 0.0, 0.0), -1.0  # due: carry on at the current velocity
+        speed = min(through_speed_factor * cruise_speed, d / time_left_s)
         a, _ = _clip_norm(
             (speed * ux - vx) / step_s,
             (speed * uy - vy) / step_s,

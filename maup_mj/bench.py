@@ -196,6 +196,7 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
         "real_time_factor": best["factor"],
         "physics_models": backend.n_physics_models,
         "control_hz": backend.control_hz,
+        "rotor_model": backend.rotor_model,
         "controller_us_per_call": _controller_us(backend, per_round),
     }
     if "_one_model" in layouts:
@@ -207,12 +208,13 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
 def _controller_us(backend: Any, seconds: float) -> float:
     """Wall time of one cascaded-PID call for all the backend's drones [us] (best of runs)."""
     from maup_mj.controllers.cascade import DroneState
+    from maup_mj.controllers.trajectory import ReferenceSample
 
     qpos, qvel = backend._state()
     state = DroneState(
         np.array(qpos[:, :3]), np.array(qvel[:, :3]), np.array(qpos[:, 3:7]), np.array(qvel[:, 3:])
     )
-    reference = backend.reference.sample(backend.time_s)
+    reference = ReferenceSample.hover(np.array(qpos[:, :3]))
     best = float("inf")
     deadline = time.perf_counter() + seconds
     while time.perf_counter() < deadline:

@@ -8,7 +8,7 @@ import sys
 from dataclasses import dataclass, fields
 from typing import Any
 
-from maup_mj.params import MAUPConfig, ScenarioParams, power_params
+from maup_mj.params import POWER_SET_NAMES, MAUPConfig, ScenarioParams, power_params
 
 _DEFAULTS = ScenarioParams()
 
@@ -96,9 +96,11 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, slots: int | None
     )
     group.add_argument(
         "--params",
-        choices=["paper", "zeng"],
+        choices=list(POWER_SET_NAMES),
         default="paper",
-        help="power parameter set: 'paper' (Table I, P0 = 158.76 W) or 'zeng' (P0 = 79.86 W)",
+        help="power parameter set of eq. 4: 'paper' (Table I, P0 = 158.76 W), 'zeng' (P0 = "
+        "79.86 W) or 'fitted' (eq. 4 fitted to the bemt vehicle's level flights by "
+        "`maup-mj validate-energy --fit-params`)",
     )
 
 

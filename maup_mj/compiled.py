@@ -1437,7 +1437,8 @@ def fused_slot_kernel(
             speeds (n, 4), electrical energy (n,) [J], shaft energy (n,) [J]): the
             blade-element rotor on its motor (used when ``bemt``).
         bemt: Rotor model "bemt": forces from the rotor table and motors (see
-            :func:`_bemt_physics_step`) instead of the actuators and the momentum power model.
+            :func:`_bemt_physics_step`, evaluated every ``steps_per_sample`` physics steps and
+            held in between) instead of the actuators and the momentum power model.
         physics_dt_s: Physics timestep [s].
         work: (state (n, STATE_WIDTH), sensors (3, n, 4), held (n, HELD_WIDTH)) scratch.
         arrival_s: (n,) reference arrival times [s] (the governor's, inf until arrival).
@@ -1484,13 +1485,26 @@ def fused_slot_kernel(
                 status[1] = step
                 return code
             if bemt:
-                _bemt_commands(wind, layout, rotor, work, controller[4])
                 ctrl = mj_arrays[2]
                 for i in range(layout.shape[0]):
                     for r in range(_N_ROTORS):
                         ctrl[layout[i, LAYOUT_CTRL + r]] = 0.0
-        if bemt:
-            _bemt_physics_step(physics_dt_s, wind, layout, mj_arrays, rotor, work, totals, terms)
+        if bemt and s % steps_per_sample == 0:
+            # Rotor loads and motor speeds, held over the sample like the actuator commands;
+            # at a control period start the mixer's thrusts become rotor speed commands.
+            _bemt_physics_step(
+                sample_dt_s,
+                s % steps_per_control == 0,
+                s % steps_per_control != 0,
+                controller[4],
+                wind,
+                layout,
+                mj_arrays,
+                rotor,
+                work,
+                totals,
+                terms,
+            )
         _call_mj_step(mj_step_function, model_address, data_address)
         if not bemt and (s + 1) % steps_per_sample == 0:
             _sample_power(sample_dt_s, layout, sensordata, power, work, totals, terms)
@@ -1532,29 +1546,43 @@ def _hub_air_velocity(state: np.ndarray, i: int, rows: tuple, r_pos: tuple, wind
 
 
 @_jit_inline
-def _bemt_thrust_to_speed(
-    tables: tuple, grid: np.ndarray, thrust_n: float, omega_radps: float, hub: tuple
+def _speed_for_thrust(
+    tables: tuple,
+    grid: np.ndarray,
+    thrust_command_n: float,
+    omega_radps: float,
+    thrust_n: float,
+    v_perp_mps: float,
+    v_par_mps: float,
+    floor_per_speed_sq: float,
 ) -> float:
-    """Rotor speed [rad/s] giving ``thrust_n`` at the hub's current inflow (one fixed-point step
-    from the current speed; the ESC and the outer loops absorb the rest)."""
-    if not thrust_n > 0.0:
+    """Rotor speed [rad/s] for a commanded thrust at the rotor's current inflow.
+
+    One Newton step in log space from the current speed: T ~ Omega^n locally, with the
+    exponent n measured by a second table lookup 1 % faster (at a fixed inflow velocity n is
+    not 2, since the inflow ratios change with Omega; assuming 2 makes the command overshoot
+    and the motors chatter at high speed).
+    """
+    if not thrust_command_n > 0.0:
         return 0.0
-    radius = grid[BEMT_RADIUS]
-    rho = grid[BEMT_AIR_DENSITY]
-    omega = max(omega_radps, 1.0)
-    v_par = math.hypot(hub[0], hub[1])
-    t_unit, _, _ = rotor_loads_from_table(
+    if not (omega_radps > 1.0 and thrust_n > floor_per_speed_sq * omega_radps * omega_radps):
+        return math.sqrt(thrust_command_n / floor_per_speed_sq)
+    faster, _, _ = rotor_loads_from_table(
         tables[0], tables[1], tables[2], grid[BEMT_MU_Z_MIN], grid[BEMT_MU_Z_STEP],
-        grid[BEMT_MU_X_MIN], grid[BEMT_MU_X_STEP], omega, hub[2], v_par, rho, radius,
+        grid[BEMT_MU_X_MIN], grid[BEMT_MU_X_STEP], 1.01 * omega_radps, v_perp_mps, v_par_mps,
+        grid[BEMT_AIR_DENSITY], grid[BEMT_RADIUS],
     )  # fmt: skip
-    ct = t_unit / (rho * math.pi * radius**4 * omega * omega)
-    ct = max(ct, 0.25 * grid[BEMT_HOVER_CT])
-    return math.sqrt(thrust_n / (rho * math.pi * radius**4 * ct))
+    exponent = math.log(max(faster, 1e-9) / thrust_n) / math.log(1.01)
+    exponent = min(max(exponent, 1.0), 4.0)
+    return omega_radps * (thrust_command_n / thrust_n) ** (1.0 / exponent)
 
 
 @_jit_inline
 def _bemt_physics_step(
     dt_s: float,
+    command: bool,
+    read_state: bool,
+    thrust_command: np.ndarray,
     wind: np.ndarray,
     layout: np.ndarray,
     mj_arrays: tuple,
@@ -1571,17 +1599,25 @@ def _bemt_physics_step(
     moments plus the motors' reaction torques (body frame) are written to the free joint's
     ``qfrc_applied`` together with the held fuselage drag. Electrical and shaft energy and
     the axial power are accumulated.
+
+    With ``command`` the mixer's thrusts ``thrust_command`` (n, 4) [N] become rotor speed
+    commands: at the rotor's current inflow ratio, thrust scales as Omega^2, so
+    Omega_cmd = Omega sqrt(T_cmd / T(Omega)) (one fixed-point step of the table inverse; the
+    ESC and the outer loops absorb the rest). ``read_state`` re-reads qpos and qvel (False
+    right after a control period start, which has just read them).
     """
     qpos, qvel, _, qfrc, _ = mj_arrays
     tables, grid, motor, positions, yaw_signs, omega, omega_cmd, electrical, shaft = rotor
     state, _, held = work
     radius = grid[BEMT_RADIUS]
     rho = grid[BEMT_AIR_DENSITY]
+    floor_ct = 0.25 * grid[BEMT_HOVER_CT] * rho * math.pi * radius**4  # T / Omega^2 floor
     for i in range(layout.shape[0]):
-        for c in range(7):
-            state[i, _STATE_QPOS + c] = qpos[layout[i, LAYOUT_QPOS + c]]
-        for c in range(6):
-            state[i, _STATE_QVEL + c] = qvel[layout[i, LAYOUT_QVEL + c]]
+        if read_state:
+            for c in range(7):
+                state[i, _STATE_QPOS + c] = qpos[layout[i, LAYOUT_QPOS + c]]
+            for c in range(6):
+                state[i, _STATE_QVEL + c] = qvel[layout[i, LAYOUT_QVEL + c]]
         rows = _quaternion_to_rows(state[i, 3], state[i, 4], state[i, 5], state[i, 6])
         wind_body = _rotate_transposed(rows, (wind[0], wind[1], wind[2]))
         force = (0.0, 0.0, 0.0)
@@ -1598,6 +1634,10 @@ def _bemt_physics_step(
                 tables[0], tables[1], tables[2], grid[BEMT_MU_Z_MIN], grid[BEMT_MU_Z_STEP],
                 grid[BEMT_MU_X_MIN], grid[BEMT_MU_X_STEP], w, hub[2], v_par, rho, radius,
             )  # fmt: skip
+            if command:
+                omega_cmd[i, r] = _speed_for_thrust(
+                    tables, grid, thrust_command[i, r], w, thrust, hub[2], v_par, floor_ct
+                )
             w_new, _, _, _, p_el = motor_step(w, omega_cmd[i, r], q_aero, dt_s, motor)
             # Reaction on the airframe: aerodynamic torque plus the torque that spun the
             # rotor up (J dOmega/dt), i.e. the motor's electromagnetic torque net of friction.
@@ -1627,22 +1667,6 @@ def _bemt_physics_step(
         shaft[i] += power_shaft * dt_s
         totals[i, SLOT_FLIGHT] += power_in * dt_s * held[i, _HELD_IN_FLIGHT]
         totals[i, SLOT_PEAK_POWER] = max(totals[i, SLOT_PEAK_POWER], power_in)
-
-
-@_jit_inline
-def _bemt_commands(
-    wind: np.ndarray, layout: np.ndarray, rotor: tuple, work: tuple, thrust: np.ndarray
-) -> None:
-    """Commanded rotor speeds from the mixer's thrusts (table inverse at the current inflow)."""
-    tables, grid, _, positions, _, omega, omega_cmd, _, _ = rotor
-    state, _, _ = work
-    for i in range(layout.shape[0]):
-        rows = _quaternion_to_rows(state[i, 3], state[i, 4], state[i, 5], state[i, 6])
-        wind_body = _rotate_transposed(rows, (wind[0], wind[1], wind[2]))
-        for r in range(_N_ROTORS):
-            r_pos = (positions[r, 0], positions[r, 1], positions[r, 2])
-            hub = _hub_air_velocity(state, i, rows, r_pos, wind_body)
-            omega_cmd[i, r] = _bemt_thrust_to_speed(tables, grid, thrust[i, r], omega[i, r], hub)
 
 
 # --- Python API -------------------------------------------------------------------------------

@@ -363,6 +363,8 @@ def motor_step_at_voltage(
         if residual < best_residual:
             best_residual = residual
             best_omega = candidate
+        if residual <= 1e-12 * (1.0 + abs(candidate)):
+            break  # this piece solves the step (the unsaturated one, usually the first)
 
     new_omega = max(best_omega, 0.0)  # the ESC drives one direction; the rotor stops at zero
     current = _phase_current(new_omega, command, bus_voltage_v, params)

@@ -52,7 +52,7 @@ import mujoco
 import numpy as np
 
 from maup_mj.backend import SlotResult
-from maup_mj.controllers.gains import ControllerGains
+from maup_mj.controllers.gains import ControllerGains, RateGains
 from maup_mj.controllers.governor import WAYPOINT_MODES, ReferenceGovernor, governor_rows
 from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
 from maup_mj.propulsion import Propulsion
@@ -61,6 +61,13 @@ from maup_mj.swarm_model import SwarmModel, build_swarm, drone_prefix
 
 WAYPOINT_TOLERANCE_M = 0.5
 """A waypoint counts as reached when the drone ends the slot within this distance [m]."""
+
+BEMT_GAINS = ControllerGains(rate=RateGains(kp_yaw_per_s=4.0))
+"""Default gains with the bemt rotor: the yaw-rate gain halved (8 -> 4 /s). The motors'
+reaction torque J dOmega/dt, which the momentum models do not have, acts at once when the ESC
+changes a rotor's speed; with the default gain the yaw loop then chatters at the control
+rate's Nyquist frequency in fast flight (measured at 25-30 m/s: electrical power 2.1x shaft
+power), with 4 /s it does not."""
 
 DEFAULT_DRONES_PER_MODEL = 8
 """Drones per physics chunk (the fastest size measured, see the module docstring)."""
@@ -269,7 +276,7 @@ class MujocoBackend:
         _check_positive("max_accel_mps2", max_accel_mps2, "m/s^2")
         rotor_model, rotor_speed_mode = _resolve_rotor_model(rotor_model, rotor_speed_mode)
         if gains is None:
-            gains = ControllerGains()
+            gains = BEMT_GAINS if rotor_model == "bemt" else ControllerGains()
         elif not isinstance(gains, ControllerGains):
             raise ValueError(f"gains must be a ControllerGains, got {type(gains).__name__}")
         wind = np.asarray(wind_mps, dtype=np.float64)

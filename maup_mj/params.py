@@ -16,9 +16,11 @@ Two named power-parameter sets are shipped (see DESIGN.md section 1):
 
 from __future__ import annotations
 
+import json
 import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 from typing import Literal
 
 STANDARD_GRAVITY = 9.80665
@@ -165,17 +167,43 @@ ZENG_POWER = PowerParams(name="zeng", blade_profile_power_w=79.86)
 POWER_SETS: dict[str, PowerParams] = {"paper": PAPER_POWER, "zeng": ZENG_POWER}
 
 
-def power_params(name: str) -> PowerParams:
-    """Return a named power-parameter set ("paper" or "zeng").
+FITTED_POWER_FILE = Path(__file__).resolve().parent / "data" / "power_fitted.json"
+"""Eq. 4 fitted to the bemt vehicle's level flights, written by
+``maup-mj validate-energy --fit-params`` (the file records how it was made)."""
+
+POWER_SET_NAMES: tuple[str, ...] = ("paper", "zeng", "fitted")
+"""Names accepted by :func:`power_params`."""
+
+
+def load_fitted_power(path: Path = FITTED_POWER_FILE) -> PowerParams:
+    """The ``fitted`` parameter set (eq. 4 fitted to the bemt vehicle's level flights).
 
     Raises:
-        ValueError: if ``name`` is not a known set.
+        ValueError: If the file is missing or malformed (it names the command that makes it).
     """
+    try:
+        stored = json.loads(Path(path).read_text())
+        return PowerParams(**stored["params"])
+    except (OSError, KeyError, TypeError, json.JSONDecodeError) as error:
+        raise ValueError(
+            f"the 'fitted' power set needs {path} ({error}); make it with "
+            "`maup-mj validate-energy --fit-params`"
+        ) from None
+
+
+def power_params(name: str) -> PowerParams:
+    """Return a named power-parameter set ("paper", "zeng" or "fitted").
+
+    Raises:
+        ValueError: if ``name`` is not a known set (or the fitted file is missing).
+    """
+    if name == "fitted":
+        return load_fitted_power()
     try:
         return POWER_SETS[name]
     except KeyError:
         raise ValueError(
-            f"unknown power parameter set {name!r}; expected one of {sorted(POWER_SETS)}"
+            f"unknown power parameter set {name!r}; expected one of {list(POWER_SET_NAMES)}"
         ) from None
 
 

@@ -66,15 +66,52 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
         help="do not write the packaged coefficient file (only the copy under --out)",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="fly only the ladder (hover, level flight, hops, turns, random slots for every "
+        "rotor model, with the independent rotor checks) and print its summary as one JSON "
+        "object; with --out given explicitly the ladder report is also written there",
+    )
+    parser.add_argument(
+        "--fit-params",
+        action="store_true",
+        help="fit eq. 4 to the bemt vehicle's level flights and write the 'fitted' power set "
+        "(maup_mj/data/power_fitted.json, with its provenance), then exit",
+    )
     parser.set_defaults(func=run_validate_energy)
 
 
 def run_validate_energy(args: argparse.Namespace) -> int:
     """Handler of ``maup-mj validate-energy``: 0 if the pipeline checks pass, 1 otherwise."""
     from maup_mj.surrogate import calibration_path
+    from maup_mj.validation import ladder as ladder_module
     from maup_mj.validation.experiments import ValidationSettings
     from maup_mj.validation.pipeline import run_validation
 
+    ladder_settings = (
+        ladder_module.LadderSettings.quick() if args.quick else ladder_module.LadderSettings()
+    )
+    if args.fit_params:
+        from maup_mj import atomic
+        from maup_mj.params import FITTED_POWER_FILE
+
+        command = "maup-mj validate-energy --fit-params" + (" --quick" if args.quick else "")
+        record = ladder_module.fitted_params_record(ladder_settings, command)
+        atomic.write_json(FITTED_POWER_FILE, record)
+        print(
+            f"fitted power set written to {FITTED_POWER_FILE} (max level-flight error "
+            f"{record['provenance']['max_error_pct']:.2f} %)"
+        )
+        return 0
+    if args.json:
+        from maup_mj.cli_common import print_json
+
+        ladder = ladder_module.run_ladder(ladder_settings)
+        if args.out != DEFAULT_OUT:
+            ladder_module.write_ladder_report(ladder, args.out, _ladder_command(args))
+        print_json(ladder["summary"])
+        return 0
     if args.quick:
         settings = ValidationSettings.quick_check(args.params, args.rotor_speed)
     else:
@@ -104,7 +141,10 @@ def run_validate_energy(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         command=command,
     )
+    ladder = ladder_module.run_ladder(ladder_settings)
+    ladder_module.write_ladder_report(ladder, args.out, _ladder_command(args))
     print(f"energy validation written to {args.out / 'README.md'} ({outcome.wall_s:.1f} s)")
+    print(f"energy-validation ladder written to {args.out / 'LADDER.md'}")
     if outcome.calibration_file is not None:
         print(f"calibrated coefficients written to {outcome.calibration_file}")
     for check in outcome.checks:
@@ -114,3 +154,10 @@ def run_validate_energy(args: argparse.Namespace) -> int:
         print("energy validation: a pipeline check failed", file=sys.stderr)
         return 1
     return 0
+
+
+def _ladder_command(args: argparse.Namespace) -> str:
+    parts = ["maup-mj validate-energy", *(["--quick"] if args.quick else [])]
+    if args.json:
+        parts.append("--json")
+    return " ".join([*parts, "--out", shlex.quote(args.out.as_posix())])

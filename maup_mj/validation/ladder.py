@@ -1,0 +1,553 @@
+"""The energy-validation ladder: every experiment on every rotor model, through the one slot loop.
+
+Each rung flies the MuJoCo backend (:class:`~maup_mj.mujoco_backend.MujocoBackend`, the fused
+slot loop) and compares the measured slot energy with the paper's kinematic prediction (eq. 5
+with eq. 4's P(V)), for each rotor model of :data:`maup_mj.params.ROTOR_MODELS`:
+
+* hover (one slot);
+* steady level flight from 0 to 30 m/s (``through`` waypoints on a straight line, one slot of
+  V tau per slot, power averaged over the last slots);
+* rest-to-rest hops d = 10-40 m at V = 10, 15, 20 m/s (``stop`` mode, from hover);
+* 90 and 180 degree direction changes between consecutive 40 m slots, in both waypoint modes;
+* random slots (uniform direction and distance, ``stop`` mode).
+
+The kinematic prediction uses eq. 4 with the paper's Table I for the momentum models (for which
+hover and level flight agree by construction: they use eq. 4's own P0, kappa and A) and with
+the ``fitted`` parameter set for the blade-element rotor (eq. 4 fitted to that rotor's own
+level flights, :func:`fit_power_params`), so that its hop and turn ratios measure eq. 5's
+transient error and not eq. 4's steady-state error, which the level-flight rung shows. Energy is
+the electrical energy for the bemt rotor (shaft energy is reported beside it) and the shaft
+energy of the momentum models, which have no motor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from maup_mj.energy import propulsion_power_w, slot_energy_j
+from maup_mj.params import (
+    DEFAULT_ROTOR_MODEL,
+    PAPER_POWER,
+    ROTOR_MODELS,
+    MAUPConfig,
+    PowerParams,
+)
+
+LEVEL_SPEEDS_QUICK_MPS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
+LEVEL_SPEEDS_FULL_MPS = tuple(np.arange(0.0, 30.01, 2.5).tolist())
+HOP_SPEEDS_MPS = (10.0, 15.0, 20.0)
+HOP_DISTANCES_QUICK_M = (40.0,)
+HOP_DISTANCES_FULL_M = (10.0, 20.0, 30.0, 40.0)
+TURN_ANGLES_DEG = (90.0, 180.0)
+LEVEL_FLIGHT_SLOTS = 5
+"""Slots per level flight; the power is averaged over the last :data:`LEVEL_AVERAGE_SLOTS`."""
+LEVEL_AVERAGE_SLOTS = 2
+START_XY_M = (100.0, 200.0)
+
+
+@dataclass(frozen=True)
+class LadderSettings:
+    """What the ladder flies.
+
+    Attributes:
+        rotor_models: Rotor models to fly.
+        level_speeds_mps: Speeds of the level-flight rung [m/s].
+        hop_distances_m: Hop distances [m] (at each of :data:`HOP_SPEEDS_MPS`).
+        turn_speed_mps: Speed of the direction-change rung [m/s].
+        random_slots: Random slots per model (0 skips the rung).
+        seed: Seed of the random slots.
+    """
+
+    rotor_models: tuple[str, ...] = ROTOR_MODELS
+    level_speeds_mps: tuple[float, ...] = LEVEL_SPEEDS_FULL_MPS
+    hop_distances_m: tuple[float, ...] = HOP_DISTANCES_FULL_M
+    turn_speed_mps: float = 15.0
+    random_slots: int = 20
+    seed: int = 0
+
+    @classmethod
+    def quick(cls) -> LadderSettings:
+        """The reduced ladder of ``validate-energy --quick``."""
+        return cls(
+            level_speeds_mps=LEVEL_SPEEDS_QUICK_MPS,
+            hop_distances_m=HOP_DISTANCES_QUICK_M,
+            random_slots=6,
+        )
+
+
+def _backend(rotor_model: str, speed_mps: float, waypoint_mode: str, n_worlds: int = 1):
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    config = MAUPConfig().with_scenario(n_uavs=1, speed_mps=max(speed_mps, 1.0))
+    return MujocoBackend(config, n_worlds, rotor_model=rotor_model, waypoint_mode=waypoint_mode)
+
+
+def _fly(backend, offsets_xy_m: Iterable[np.ndarray]) -> list[dict[str, np.ndarray]]:
+    """Fly one slot per offset (B, 2) [m] from where each drone is; per-slot records (B,)."""
+    position = backend.reset(np.tile(np.array(START_XY_M), (backend.n_worlds, 1, 1)))
+    records = []
+    for offset in offsets_xy_m:
+        target = position[..., :2] + np.asarray(offset, dtype=np.float64)[:, None, :]
+        result = backend.fly_slot(target, np.ones((backend.n_worlds, 1), dtype=bool))
+        records.append(
+            {
+                "energy_j": result.energy_j[:, 0],
+                "shaft_j": result.extras["energy_shaft_j"][:, 0],
+                "reached": result.extras["waypoint_reached"][:, 0],
+                "max_tracking_m": result.extras["max_tracking_error_m"][:, 0],
+                "peak_tilt_deg": result.extras["peak_tilt_deg"][:, 0],
+            }
+        )
+        position = result.position_m
+    backend.close()
+    return records
+
+
+def level_flight_power_w(rotor_model: str, speeds_mps: Iterable[float]) -> list[dict[str, float]]:
+    """Steady level-flight power of ``rotor_model`` at each speed [W] (one row per speed)."""
+    rows = []
+    for speed in speeds_mps:
+        backend = _backend(rotor_model, speed, "through")
+        tau = backend.config.scenario.slot_s
+        step = speed * tau
+        # The first slot starts from rest: ask for what the speed-up leaves, so the reference
+        # is on schedule at V from the second slot on (no catch-up above V).
+        first = max(step - speed * speed / (2.0 * backend.max_accel_mps2), 0.0)
+        offsets = [np.array([[first, 0.0]])] + [np.array([[step, 0.0]])] * (LEVEL_FLIGHT_SLOTS - 1)
+        records = _fly(backend, offsets)
+        last = records[-LEVEL_AVERAGE_SLOTS:]
+        rows.append(
+            {
+                "speed_mps": float(speed),
+                "power_w": float(np.mean([r["energy_j"][0] for r in last]) / tau),
+                "shaft_power_w": float(np.mean([r["shaft_j"][0] for r in last]) / tau),
+                "peak_tilt_deg": float(max(r["peak_tilt_deg"][0] for r in last)),
+            }
+        )
+    return rows
+
+
+def fit_power_params(level_rows: list[dict[str, float]], tip_speed_mps: float) -> PowerParams:
+    """Eq. 4's P0, Pi, v0 and d0 fitted to measured level-flight powers (least squares).
+
+    s, A and rho stay the paper's (so d0 is comparable with Table I's 0.6), U_tip is the
+    vehicle's hover tip speed, the weight 20 N.
+
+    Args:
+        level_rows: Rows of :func:`level_flight_power_w` (``speed_mps``, ``power_w``).
+        tip_speed_mps: Hover blade tip speed of the rotor [m/s].
+    """
+    from scipy.optimize import least_squares
+
+    speeds = np.array([row["speed_mps"] for row in level_rows])
+    powers = np.array([row["power_w"] for row in level_rows])
+    base = replace(PAPER_POWER, name="fitted", tip_speed_mps=float(tip_speed_mps))
+
+    def model(x: np.ndarray) -> PowerParams:
+        return replace(
+            base,
+            blade_profile_power_w=float(x[0]),
+            induced_power_w=float(x[1]),
+            mean_induced_velocity_mps=float(x[2]),
+            fuselage_drag_ratio=float(x[3]),
+        )
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        params = model(x)
+        return np.array([propulsion_power_w(v, params) for v in speeds]) - powers
+
+    hover = float(powers[np.argmin(speeds)])
+    start = np.array([0.6 * hover, 0.4 * hover, 4.0, 0.6])
+    fit = least_squares(
+        residual, start, bounds=([1.0, 1.0, 0.5, 0.0], [2000.0, 2000.0, 30.0, 50.0])
+    )
+    return model(fit.x)
+
+
+def _eq5(distance_m: float, speed_mps: float, slot_s: float, power: PowerParams) -> float:
+    flight, hover = slot_energy_j(np.array(distance_m), speed_mps, slot_s, power)
+    return float(flight + hover)
+
+
+def _kinematic_params(rotor_model: str, fitted: PowerParams | None) -> PowerParams:
+    return fitted if rotor_model == "bemt" and fitted is not None else PAPER_POWER
+
+
+def hop_ratios(
+    rotor_model: str, distances_m: Iterable[float], power: PowerParams
+) -> list[dict[str, float]]:
+    """Rest-to-rest hops at :data:`HOP_SPEEDS_MPS`: measured over eq. 5 energy (one row each)."""
+    rows = []
+    distances = list(distances_m)
+    for speed in HOP_SPEEDS_MPS:
+        backend = _backend(rotor_model, speed, "stop", n_worlds=len(distances))
+        offsets = np.array([[d, 0.0] for d in distances])
+        (record,) = _fly(backend, [offsets])
+        tau = backend.config.scenario.slot_s
+        for k, d in enumerate(distances):
+            predicted = _eq5(d, speed, tau, power)
+            rows.append(
+                {
+                    "speed_mps": speed,
+                    "distance_m": d,
+                    "energy_j": float(record["energy_j"][k]),
+                    "shaft_j": float(record["shaft_j"][k]),
+                    "kinematic_j": predicted,
+                    "ratio": float(record["energy_j"][k]) / predicted,
+                    "reached": float(record["reached"][k]),
+                    "max_tracking_m": float(record["max_tracking_m"][k]),
+                }
+            )
+    return rows
+
+
+def turn_ratios(rotor_model: str, speed_mps: float, power: PowerParams) -> list[dict[str, Any]]:
+    """Two 40 m slots with a 90 or 180 degree turn between them, both waypoint modes.
+
+    The ratio is the second slot's energy over its eq. 5 energy.
+    """
+    rows = []
+    for mode in ("stop", "through"):
+        angles = [math.radians(a) for a in TURN_ANGLES_DEG]
+        backend = _backend(rotor_model, speed_mps, mode, n_worlds=len(angles))
+        first = np.array([[40.0, 0.0]] * len(angles))
+        second = np.array([[40.0 * math.cos(a), 40.0 * math.sin(a)] for a in angles])
+        _, record = _fly(backend, [first, second])
+        predicted = _eq5(40.0, speed_mps, backend.config.scenario.slot_s, power)
+        for k, angle in enumerate(TURN_ANGLES_DEG):
+            rows.append(
+                {
+                    "waypoint_mode": mode,
+                    "turn_deg": angle,
+                    "speed_mps": speed_mps,
+                    "energy_j": float(record["energy_j"][k]),
+                    "kinematic_j": predicted,
+                    "ratio": float(record["energy_j"][k]) / predicted,
+                    "reached": float(record["reached"][k]),
+                }
+            )
+    return rows
+
+
+def random_slot_ratio(
+    rotor_model: str, speed_mps: float, slots: int, seed: int, power: PowerParams
+) -> dict[str, float]:
+    """Random slots (direction uniform, distance uniform in [0, 40] m): total over eq. 5."""
+    rng = np.random.default_rng(seed)
+    backend = _backend(rotor_model, speed_mps, "stop")
+    angles = rng.uniform(0.0, 2.0 * math.pi, slots)
+    distances = rng.uniform(0.0, 40.0, slots)
+    offsets = [
+        np.array([[d * math.cos(a), d * math.sin(a)]])
+        for a, d in zip(angles, distances, strict=True)
+    ]
+    records = _fly(backend, offsets)
+    tau = backend.config.scenario.slot_s
+    measured = float(sum(r["energy_j"][0] for r in records))
+    predicted = float(sum(_eq5(d, speed_mps, tau, power) for d in distances))
+    return {
+        "slots": slots,
+        "energy_j": measured,
+        "kinematic_j": predicted,
+        "ratio": measured / predicted,
+    }
+
+
+def _level_error_pct(rows: list[dict[str, float]], power: PowerParams) -> float:
+    errors = [
+        abs(row["power_w"] / propulsion_power_w(row["speed_mps"], power) - 1.0) * 100.0
+        for row in rows
+    ]
+    return float(max(errors))
+
+
+def run_ladder(settings: LadderSettings, *, independent: bool = True) -> dict[str, Any]:
+    """Fly the ladder; the ``validate-energy --json`` object plus per-rung tables.
+
+    Args:
+        settings: What to fly.
+        independent: Also run the independent checks of the rotor model.
+    """
+    from maup_mj.propulsion import Propulsion
+
+    models: dict[str, Any] = {}
+    tables: dict[str, Any] = {}
+    fitted: PowerParams | None = None
+    if "bemt" in settings.rotor_models:
+        level = level_flight_power_w("bemt", settings.level_speeds_mps)
+        propulsion = Propulsion.default(PAPER_POWER.air_density_kgpm3, 5.0)
+        tip_speed = propulsion.hover_speed_radps * propulsion.table.radius_m
+        fitted = fit_power_params(level, tip_speed)
+        tables["level_bemt"] = level
+    for name in settings.rotor_models:
+        power = _kinematic_params(name, fitted)
+        level = tables.get(f"level_{name}") or level_flight_power_w(name, settings.level_speeds_mps)
+        tables[f"level_{name}"] = level
+        hops = hop_ratios(name, settings.hop_distances_m, power)
+        turns = turn_ratios(name, settings.turn_speed_mps, power)
+        hover = level[0] if level[0]["speed_mps"] == 0.0 else None
+        entry: dict[str, Any] = {
+            "kinematic_params": power.name,
+            "hover_power_w": None if hover is None else hover["power_w"],
+            "hover_shaft_power_w": None if hover is None else hover["shaft_power_w"],
+            "hop_ratio": {
+                f"v{int(row['speed_mps'])}_d{int(row['distance_m'])}": row["ratio"] for row in hops
+            },
+            "level_flight_max_error_pct": _level_error_pct(level, power),
+            "turn_ratio": {
+                f"{row['waypoint_mode']}_{int(row['turn_deg'])}deg": row["ratio"] for row in turns
+            },
+        }
+        if name == "bemt":
+            entry["hop_ratio_paper_params"] = {
+                f"v{int(row['speed_mps'])}_d{int(row['distance_m'])}": row["energy_j"]
+                / _eq5(row["distance_m"], row["speed_mps"], 4.0, PAPER_POWER)
+                for row in hops
+            }
+            entry["level_flight_max_error_pct_paper_params"] = _level_error_pct(level, PAPER_POWER)
+        if settings.random_slots:
+            entry["random_slots"] = random_slot_ratio(
+                name, settings.turn_speed_mps, settings.random_slots, settings.seed, power
+            )
+        models[name] = entry
+        tables[f"hops_{name}"] = hops
+        tables[f"turns_{name}"] = turns
+    result: dict[str, Any] = {
+        "default_rotor_model": DEFAULT_ROTOR_MODEL,
+        "rotor_models": models,
+        "independent_checks": independent_checks() if independent else [],
+        "consistency_checks": consistency_checks(models),
+        "fitted_params": None if fitted is None else asdict(fitted),
+    }
+    return {"summary": result, "tables": tables}
+
+
+def consistency_checks(models: dict[str, Any]) -> list[dict[str, Any]]:
+    """Agreements that hold by construction (labelled so): momentum hover = P0 + Pi."""
+    checks = []
+    for name in ("momentum-constant-speed",):
+        if name in models and models[name]["hover_power_w"] is not None:
+            measured = models[name]["hover_power_w"]
+            checks.append(
+                {
+                    "name": f"{name} hover power = P0 + Pi (paper set)",
+                    "kind": "consistency check (true by construction)",
+                    "error_pct": abs(measured / PAPER_POWER.hover_power_w - 1.0) * 100.0,
+                }
+            )
+    return checks
+
+
+def independent_checks() -> list[dict[str, Any]]:
+    """The rotor model against measured data and against an independent code.
+
+    The dynbem comparison runs when the optional ``dynbem`` package is installed (the
+    ``validation`` extra); otherwise it is listed with ``max_error_pct`` None and a note.
+    """
+    from maup_mj.validation.rotor_checks import dynbem_check, measured_coefficient_check
+
+    checks, _ = measured_coefficient_check()
+    try:
+        import dynbem  # noqa: F401
+    except ImportError:
+        checks = [
+            *checks,
+            {
+                "name": "BEMT vs dynbem",
+                "source": "dynbem (PyPI), not installed: pip install 'maup-mj[validation]'",
+                "quantity": "thrust and torque",
+                "max_error_pct": None,
+                "tolerance_pct": 5.0,
+                "kind": "independent evidence",
+            },
+        ]
+    else:
+        extra, _ = dynbem_check()
+        checks = [*checks, *extra]
+    # A spread reported without a tolerance (inside the vortex-ring band) has tolerance None.
+    return [
+        {
+            **check,
+            "tolerance_pct": (
+                check["tolerance_pct"]
+                if check["tolerance_pct"] is not None and math.isfinite(check["tolerance_pct"])
+                else None
+            ),
+        }
+        for check in checks
+    ]
+
+
+def fitted_params_record(settings: LadderSettings, command: str) -> dict[str, Any]:
+    """The ``fitted`` set from the bemt level flights, with provenance (for the data file)."""
+    from maup_mj.propulsion import Propulsion
+
+    level = level_flight_power_w("bemt", settings.level_speeds_mps)
+    propulsion = Propulsion.default(PAPER_POWER.air_density_kgpm3, 5.0)
+    tip_speed = propulsion.hover_speed_radps * propulsion.table.radius_m
+    fitted = fit_power_params(level, tip_speed)
+    return {
+        "params": asdict(fitted),
+        "provenance": {
+            "command": command,
+            "method": "least squares of eq. 4 over P0, Pi, v0, d0 against the electrical power "
+            "of steady level flights of the bemt vehicle (through waypoints, last "
+            f"{LEVEL_AVERAGE_SLOTS} of {LEVEL_FLIGHT_SLOTS} slots); s, A, rho from Table I, "
+            "U_tip = the propeller's hover tip speed",
+            "propulsion": propulsion.describe(),
+            "level_flights": level,
+            "max_error_pct": _level_error_pct(level, fitted),
+        },
+    }
+
+
+def write_ladder_report(ladder: dict[str, Any], out: Any, command: str) -> list[Any]:
+    """CSV tables, a summary JSON, a figure and a README of a ladder run in ``out``."""
+    from pathlib import Path
+
+    from maup_mj import atomic
+
+    folder = atomic.ensure_folder(Path(out), option="--out")
+    written = [atomic.write_json(folder / "ladder.json", ladder["summary"])]
+    for name, rows in ladder["tables"].items():
+        if rows:
+            fields = list(rows[0])
+            written.append(
+                atomic.write_csv(
+                    folder / f"ladder_{name}.csv", fields, [[r[f] for f in fields] for r in rows]
+                )
+            )
+    written.append(_plot_ladder(ladder, folder / "ladder_level_flight.png"))
+    written.append(atomic.write_text(folder / "LADDER.md", _ladder_markdown(ladder, command)))
+    return written
+
+
+def _plot_ladder(ladder: dict[str, Any], path: Any) -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from maup_mj import atomic
+
+    summary, tables = ladder["summary"], ladder["tables"]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    for name in summary["rotor_models"]:
+        rows = tables[f"level_{name}"]
+        speeds = [r["speed_mps"] for r in rows]
+        left.plot(speeds, [r["power_w"] for r in rows], "o-", label=f"{name}")
+        if name == "bemt":
+            left.plot(speeds, [r["shaft_power_w"] for r in rows], "o--", label="bemt shaft")
+    grid = np.linspace(0.0, 30.0, 61)
+    left.plot(grid, [propulsion_power_w(v, PAPER_POWER) for v in grid], "k:", label="eq. 4 paper")
+    if summary["fitted_params"] is not None:
+        fitted = PowerParams(**summary["fitted_params"])
+        left.plot(grid, [propulsion_power_w(v, fitted) for v in grid], "k-.", label="eq. 4 fitted")
+    left.set_xlabel("speed [m/s]")
+    left.set_ylabel("level-flight power [W]")
+    left.legend(fontsize=8)
+    left.grid(alpha=0.3)
+    names = list(summary["rotor_models"])
+    keys = sorted({k for n in names for k in summary["rotor_models"][n]["hop_ratio"]})
+    width = 0.8 / max(len(names), 1)
+    for j, name in enumerate(names):
+        ratios = [summary["rotor_models"][name]["hop_ratio"].get(k, np.nan) for k in keys]
+        right.bar(np.arange(len(keys)) + j * width, ratios, width, label=name)
+    right.axhline(1.0, color="k", lw=0.8)
+    right.set_xticks(np.arange(len(keys)) + 0.4, keys, rotation=45, fontsize=7)
+    right.set_ylabel("hop energy / eq. 5")
+    right.legend(fontsize=8)
+    fig.tight_layout()
+    atomic.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return path
+
+
+def _fmt(value: Any) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def _ladder_markdown(ladder: dict[str, Any], command: str) -> str:
+    summary = ladder["summary"]
+    lines = [
+        "# Energy-validation ladder",
+        "",
+        f"Generated by `{command}`. Every rung flies the MuJoCo backend's one slot loop for each",
+        "rotor model; ratios are measured energy over the kinematic prediction (eq. 5 with",
+        "eq. 4: Table I for the momentum models, the `fitted` set for bemt). Model equations,",
+        "parameters and sources: docs/physics.md.",
+        "",
+        "| rotor model | eq. 4 set | hover W | hover shaft W | level flight max err % | "
+        + " | ".join(sorted(next(iter(summary["rotor_models"].values()))["hop_ratio"]))
+        + " | random slots |",
+        "|---|---|---|---|---|"
+        + "---|" * len(next(iter(summary["rotor_models"].values()))["hop_ratio"])
+        + "---|",
+    ]
+    for name, entry in summary["rotor_models"].items():
+        hops = " | ".join(_fmt(entry["hop_ratio"][k]) for k in sorted(entry["hop_ratio"]))
+        random = entry.get("random_slots", {}).get("ratio")
+        lines.append(
+            f"| {name} | {entry['kinematic_params']} | {_fmt(entry['hover_power_w'])} | "
+            f"{_fmt(entry['hover_shaft_power_w'])} | {_fmt(entry['level_flight_max_error_pct'])} "
+            f"| {hops} | {_fmt(random)} |"
+        )
+    lines += ["", "Direction changes (second 40 m slot over eq. 5):", ""]
+    lines += ["| rotor model | " + " | ".join(TURN_KEYS) + " |", "|---|" + "---|" * len(TURN_KEYS)]
+    for name, entry in summary["rotor_models"].items():
+        lines.append(
+            f"| {name} | " + " | ".join(_fmt(entry["turn_ratio"].get(k)) for k in TURN_KEYS) + " |"
+        )
+    bemt_entry = summary["rotor_models"].get("bemt")
+    if bemt_entry is not None:
+        lines += [
+            "",
+            "bemt against eq. 4/5 with the paper's Table I (what the paper's model predicts for "
+            "this vehicle): level flight max error "
+            f"{_fmt(bemt_entry['level_flight_max_error_pct_paper_params'])} %, hops "
+            + ", ".join(
+                f"{k} {_fmt(v)}" for k, v in sorted(bemt_entry["hop_ratio_paper_params"].items())
+            )
+            + ".",
+        ]
+    lines += [
+        "",
+        "## Consistency checks (true by construction)",
+        "",
+        "| check | error % |",
+        "|---|---|",
+    ]
+    for check in summary["consistency_checks"]:
+        lines.append(f"| {check['name']} | {check['error_pct']:.4f} |")
+    lines += [
+        "",
+        "## Independent evidence",
+        "",
+        "| check | quantity | max error % | tolerance % | source |",
+        "|---|---|---|---|---|",
+    ]
+    for check in summary["independent_checks"]:
+        lines.append(
+            f"| {check['name']} | {check['quantity']} | {_fmt(check['max_error_pct'])} | "
+            f"{_fmt(check['tolerance_pct'])} | {check['source']} |"
+        )
+    if summary["fitted_params"] is not None:
+        f = summary["fitted_params"]
+        lines += [
+            "",
+            "## Eq. 4 fitted to the bemt vehicle",
+            "",
+            f"P0 = {f['blade_profile_power_w']:.2f} W, Pi = {f['induced_power_w']:.2f} W, "
+            f"v0 = {f['mean_induced_velocity_mps']:.3f} m/s, d0 = {f['fuselage_drag_ratio']:.3f} "
+            f"(s, A, rho from Table I; U_tip = {f['tip_speed_mps']:.2f} m/s).",
+        ]
+    lines += ["", "![level flight and hop ratios](ladder_level_flight.png)", ""]
+    return "\n".join(lines)
+
+
+TURN_KEYS = ("stop_90deg", "stop_180deg", "through_90deg", "through_180deg")
