@@ -1,65 +1,40 @@
-"""Import MuJoCo whatever ``MUJOCO_GL`` says, so physics and the command line never fail
-because of a rendering setting.
+"""Import MuJoCo and ``dm_control.mjcf`` whatever the OpenGL settings say, so physics and
+the command line never fail because of a rendering setting.
 
-``import mujoco`` (and ``dm_control.mjcf``, which builds the scenes) check ``MUJOCO_GL`` and
-raise ``RuntimeError`` for a value they do not know (``MUJOCO_GL=bogus``), although
-simulation needs no OpenGL at all. :func:`import_mujoco` imports both once with GL context
-selection disabled when the value is not one MuJoCo accepts, then restores the user's value: rendering (:func:`maup_mj.rendering.select_gl_backend`)
-still reads it and reports an unusable backend as a one-line error naming the fix.
+``import mujoco`` and ``import dm_control.mjcf`` (which builds the scenes) read ``MUJOCO_GL``
+when first imported: an unknown value (``MUJOCO_GL=bogus``) raises ``RuntimeError``, and
+dm_control raises ``ImportError`` when ``PYOPENGL_PLATFORM`` disagrees with it, although
+simulation needs no OpenGL at all and this package renders through MuJoCo's own context
+classes (:mod:`maup_mj.rendering`), never through ``mujoco.GLContext`` or dm_control's
+renderer. :func:`import_mujoco` therefore imports both with GL context selection disabled
+and then restores the user's value: rendering
+(:func:`maup_mj.rendering.select_gl_backend`) still reads it and reports an unusable backend
+as a one-line error naming the fix.
 """
 
 from __future__ import annotations
 
 import os
-import platform
 import sys
 from types import ModuleType
 
-_ACCEPTED = {
-    "",
-    "disable",
-    "disabled",
-    "off",
-    "false",
-    "0",
-    "enable",
-    "enabled",
-    "on",
-    "true",
-    "1",
-    "glfw",
-}
-_ACCEPTED |= {
-    "Linux": {"glx", "egl", "osmesa"},
-    "Windows": {"wgl"},
-    "Darwin": {"cgl"},
-}.get(platform.system(), set())
-
-
-def mujoco_accepts_gl(value: str | None) -> bool:
-    """Whether ``import mujoco`` accepts ``MUJOCO_GL=value`` (None: unset)."""
-    return (value or "").strip().lower() in _ACCEPTED
-
 
 def import_mujoco() -> ModuleType:
-    """``import mujoco`` (and ``dm_control.mjcf``), hiding an unknown ``MUJOCO_GL`` from
-    their import-time checks; returns the ``mujoco`` module."""
-    if "mujoco" in sys.modules:
-        return sys.modules["mujoco"]
+    """``import mujoco`` and ``dm_control.mjcf`` with ``MUJOCO_GL=disable`` for the import
+    only; returns the ``mujoco`` module."""
     requested = os.environ.get("MUJOCO_GL")
-    if mujoco_accepts_gl(requested):
-        import mujoco
-
-        return mujoco
     os.environ["MUJOCO_GL"] = "disable"
     try:
         import mujoco
 
-        try:
-            import dm_control.mjcf  # noqa: F401  (checks MUJOCO_GL when first imported)
-        except ImportError:
-            pass
+        if "dm_control.mjcf" not in sys.modules:
+            try:
+                import dm_control.mjcf  # noqa: F401  (reads MUJOCO_GL when first imported)
+            except ImportError:
+                pass
     finally:
-        assert requested is not None
-        os.environ["MUJOCO_GL"] = requested
+        if requested is None:
+            os.environ.pop("MUJOCO_GL", None)
+        else:
+            os.environ["MUJOCO_GL"] = requested
     return mujoco

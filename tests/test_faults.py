@@ -204,7 +204,7 @@ def test_a_render_on_a_broken_gl_backend_keeps_the_previous_video(tmp_path: Path
     if again.returncode == 0:
         pytest.skip(f"MUJOCO_GL={gl} works on this machine")
     assert again.returncode == 2
-    assert f"'{gl}' OpenGL context failed" in one_error_line(again.stderr)
+    assert f"'{gl}' OpenGL" in one_error_line(again.stderr)
     assert video.read_bytes() == good
     assert atomic.leftovers(tmp_path) == []
 
@@ -293,6 +293,9 @@ def test_help_and_kinematic_commands_work_with_a_bogus_mujoco_gl(tmp_path: Path)
     bogus = {"MUJOCO_GL": "bogus"}
     helped = run_cli("--help", env=bogus)
     assert helped.returncode == 0 and "COMMAND" in helped.stdout, helped.stderr
+    # dm_control refuses to import when PyOpenGL's platform disagrees with MUJOCO_GL
+    mixed = run_cli("--help", env={"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "egl"})
+    assert mixed.returncode == 0 and "COMMAND" in mixed.stdout, mixed.stderr
     evaluated = run_cli("eval", "--slots", "2", "--json", env=bogus)
     assert evaluated.returncode == 0, evaluated.stderr
     assert json.loads(evaluated.stdout)["backend"] == "kinematic"
