@@ -1434,7 +1434,8 @@ def fused_slot_kernel(
             of the CompiledRotorPower buffers (warm-started from the induced velocity).
         rotor: (tables (C_T, C_Q, C_H), grid (BEMT_GRID_WIDTH,), motor params, rotor
             positions (4, 3) [m], yaw signs (4,), rotor speeds (n, 4) [rad/s], commanded
-            speeds (n, 4), electrical energy (n,) [J], shaft energy (n,) [J]): the
+            speeds (n, 4), electrical energy (n,) [J], shaft energy (n,) [J], electrical
+            power of the latest sample (n,) [W]): the
             blade-element rotor on its motor (used when ``bemt``).
         bemt: Rotor model "bemt": forces from the rotor table and motors (see
             :func:`_bemt_physics_step`, evaluated every ``steps_per_sample`` physics steps and
@@ -1607,7 +1608,7 @@ def _bemt_physics_step(
     right after a control period start, which has just read them).
     """
     qpos, qvel, _, qfrc, _ = mj_arrays
-    tables, grid, motor, positions, yaw_signs, omega, omega_cmd, electrical, shaft = rotor
+    tables, grid, motor, positions, yaw_signs, omega, omega_cmd, electrical, shaft, now = rotor
     state, _, held = work
     radius = grid[BEMT_RADIUS]
     rho = grid[BEMT_AIR_DENSITY]
@@ -1665,6 +1666,7 @@ def _bemt_physics_step(
             qfrc[layout[i, LAYOUT_QVEL + 3 + c]] = torque[c]
         electrical[i] += power_in * dt_s
         shaft[i] += power_shaft * dt_s
+        now[i] = power_in
         totals[i, SLOT_FLIGHT] += power_in * dt_s * held[i, _HELD_IN_FLIGHT]
         totals[i, SLOT_PEAK_POWER] = max(totals[i, SLOT_PEAK_POWER], power_in)
 

@@ -372,6 +372,7 @@ class MujocoBackend:
         self.rotor_speed_radps = np.zeros((n, vehicle.n_rotors))
         self._rotor_speed_cmd = np.zeros((n, vehicle.n_rotors))
         self._electrical_j = np.zeros(n)
+        self._electrical_w = np.zeros(n)
         self._shaft_j = np.zeros(n)
         self._yaw_ref = np.zeros(n)
         self._thrust_command = np.zeros((n, vehicle.n_rotors))
@@ -532,6 +533,7 @@ class MujocoBackend:
                         self._rotor_speed_cmd[rows],
                         self._electrical_j[rows],
                         self._shaft_j[rows],
+                        self._electrical_w[rows],
                     ),
                     work=(
                         np.zeros((count, kernels.STATE_WIDTH)),
@@ -750,6 +752,15 @@ class MujocoBackend:
             hover_time_s=((tau - flight_time) * on).reshape(bm),
             extras={key: (value * on).reshape(bm) for key, value in extras.items()},
         )
+
+    def electrical_power_w(self) -> np.ndarray:
+        """Battery power of every drone at the latest rotor sample, (B, M) [W] (a copy).
+
+        Only the bemt rotor has a motor; with the momentum models this raises ValueError.
+        """
+        if not self.bemt:
+            raise ValueError(f"rotor model {self.rotor_model!r} has no motor (electrical power)")
+        return self._electrical_w.reshape(self.n_worlds, self.n_uavs).copy()
 
     def close(self) -> None:
         """Stop the worker threads, if any (MuJoCo frees its memory with the objects)."""

@@ -452,11 +452,14 @@ def _down_cameras(model: mujoco.MjModel, n_uavs: int) -> list[str]:
 
 
 def live_power_w(backend: Any) -> np.ndarray:
-    """Shaft power of every UAV of world 0 right now, (M,) [W].
+    """Power of every UAV of world 0 right now, (M,) [W]: what the backend integrates.
 
-    Evaluates the backend's rotor power model on the latest rotor-thrust and hub-velocity
-    sensor readings (what the backend integrates into the slot energy), wind removed.
+    With the bemt rotor the battery power of the latest rotor sample; with the momentum
+    models the backend's rotor power model on the latest rotor-thrust and hub-velocity sensor
+    readings, wind removed.
     """
+    if getattr(backend, "bemt", False):
+        return backend.electrical_power_w()[0]
     swarm = backend.swarm
     data = backend.data
     thrust = data.sensordata[swarm.thrust_sensor_index[0]]  # (M, 4)

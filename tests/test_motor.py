@@ -81,9 +81,12 @@ def test_constants_have_sources_and_derived_values(params: MotorParams) -> None:
 
 
 def test_inertia_matches_its_stated_derivation(params: MotorParams) -> None:
+    """J = the vehicle propeller's published spin inertia + half the motor mass as a ring."""
+    from maup_mj.bemt import DEFAULT_PROPELLER_FILE
+
     inputs = json.loads(DEFAULT_MOTOR_FILE.read_text())["inertia_inputs"]
     value = {key: entry["value"] for key, entry in inputs.items()}
-    propeller = value["propeller_mass_kg"] * value["propeller_diameter_m"] ** 2 / 16.0
+    propeller = json.loads(DEFAULT_PROPELLER_FILE.read_text())["spin_inertia_kgm2"]
     bell = 0.5 * value["motor_mass_bare_kg"] * value["motor_outer_radius_m"] ** 2
     assert params.rotor_inertia_kgm2 == pytest.approx(propeller + bell, rel=0.005)
 
@@ -197,7 +200,7 @@ def test_regeneration_returns_less_than_the_kinetic_energy(params: MotorParams) 
 
 def test_freewheeling_esc_never_drives_negative_current(params: MotorParams) -> None:
     packed = dataclasses.replace(params, active_braking=False).packed()
-    rows = run(packed, 800.0, 0.0, 3.0)
+    rows = run(packed, 800.0, 0.0, 6.0)
     assert np.all(rows[:, 1] >= 0.0)
     assert np.all(np.diff(rows[:, 0]) <= 1e-12)  # coasts down under the propeller torque
     assert rows[-1, 0] < 50.0

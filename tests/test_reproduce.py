@@ -115,10 +115,14 @@ def test_kinematic_oracle_meets_the_bound_and_physics_shares_it(quick_report):
             # eq. 5 on the commanded moves is the kinematic backend's own energy
             assert float(row["over_eq5"]) == pytest.approx(1.0, rel=1e-9)
         bounds = {(row[option], row["policy"]): row["bound_j"] for row in kinematic}
+        hover_ratios = []
         for row in physics:
             assert row["bound_j"] == bounds[(row[option], row["policy"])]
-            if row["policy"] == "hover":  # hovering in place: physics equals eq. 4 at V = 0
-                assert float(row["over_kinematic_backend"]) == pytest.approx(1.0, abs=1e-3)
+            if row["policy"] == "hover":
+                hover_ratios.append(float(row["over_kinematic_backend"]))
+        # Hovering in place costs the same on physics whatever the setting: one ratio (the
+        # bemt vehicle's hover power over eq. 4's P(0)).
+        assert hover_ratios and max(hover_ratios) == pytest.approx(min(hover_ratios), rel=1e-3)
 
 
 def test_summary_numbers_trace_to_their_csv(quick_report):

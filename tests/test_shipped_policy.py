@@ -39,8 +39,12 @@ def test_committed_kinematic_evaluation_reproduces_from_its_seed():
     assert result["ratio"] < 1.01
 
 
-def test_shipped_policy_flies_the_mujoco_backend_near_the_bound():
+def test_shipped_policy_flies_the_mujoco_backend_near_hovering():
+    """At V = 20 m/s hovering is the kinematic optimum the policy was trained towards; on the
+    physics stack it must not cost more than 2 % above hovering in place (the kinematic bound
+    does not apply to the bemt vehicle, whose hover power differs from eq. 4's P(0))."""
     config = MAUPConfig().with_scenario(n_slots=10)
     result = evaluate(load_policy("tiny-maup", config), config, "mujoco", 1, 0)
+    hover = evaluate(load_policy("hover", config), config, "mujoco", 1, 0)
     assert result["out_of_area"] == 0
-    assert 1.0 - 1e-4 < result["ratio"] < 1.02
+    assert result["energy_j"] <= 1.02 * hover["energy_j"]

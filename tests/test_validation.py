@@ -64,9 +64,12 @@ def _read(path: Path) -> list[dict[str, str]]:
 
 
 def test_rest_to_rest_hop_costs_what_the_backend_charges() -> None:
-    """The driver runs the backend's loop: same hop, same energy and end state."""
+    """The legacy driver (its own trapezoid reference and loop, momentum rotor) and the
+    backend's slot loop (governor reference) agree on a rest-to-rest hop: the governor
+    reproduces the trapezoid from rest, so only the acceleration preview at the first corner
+    and the arrival step differ."""
     start = np.array([[[100.0, 0.0]], [[100.0, 10.0]]])
-    backend = MujocoBackend(ONE_UAV, 2)
+    backend = MujocoBackend(ONE_UAV, 2, rotor_model="momentum-constant-speed")
     backend.reset(start)
     target = start.copy()
     target[:, 0, 0] += [40.0, 10.0]
@@ -79,13 +82,13 @@ def test_rest_to_rest_hop_costs_what_the_backend_charges() -> None:
     goal[:, 0] += [40.0, 10.0]
     flight.plan(start3, goal, 20.0, 10.0)
     trace = flight.fly(4.0)
-    np.testing.assert_allclose(trace.energy_j(0.0, 4.0), slot.energy_j[:, 0], rtol=1e-9)
+    np.testing.assert_allclose(trace.energy_j(0.0, 4.0), slot.energy_j[:, 0], rtol=0.03)
     np.testing.assert_allclose(
         trace.induced_w.sum(axis=0) * trace.control_period_s,
         slot.extras["energy_induced_j"][:, 0],
-        rtol=1e-9,
+        rtol=0.02,
     )
-    np.testing.assert_allclose(trace.position_m[-1], slot.position_m[:, 0], atol=1e-9)
+    np.testing.assert_allclose(trace.position_m[-1], slot.position_m[:, 0], atol=0.2)
 
 
 def test_trace_integral_splits_cleanly() -> None:

@@ -214,13 +214,18 @@ def test_hud_power_of_a_hovering_uav_is_the_hover_power() -> None:
     from maup_mj.video import live_power_w
 
     config = MAUPConfig(scenario=ScenarioParams(n_uavs=2, slot_s=1.0))
-    backend = MujocoBackend(config, 1)
-    start = np.array([[[100.0, 100.0], [200.0, 200.0]]])
-    backend.reset(start)
-    samples = []
-    backend.fly_slot(
-        start, np.ones((1, 2), bool), observer=lambda t: samples.append(live_power_w(backend)),
-        observer_period_s=0.5,
-    )  # fmt: skip
-    assert len(samples) == 2 and samples[-1].shape == (2,)
-    np.testing.assert_allclose(samples[-1], config.power.hover_power_w, rtol=0.01)
+    for rotor_model in ("momentum-constant-speed", "bemt"):
+        backend = MujocoBackend(config, 1, rotor_model=rotor_model)
+        start = np.array([[[100.0, 100.0], [200.0, 200.0]]])
+        backend.reset(start)
+        samples = []
+        result = backend.fly_slot(
+            start, np.ones((1, 2), bool),
+            observer=lambda t, b=backend, s=samples: s.append(live_power_w(b)),
+            observer_period_s=0.5,
+        )  # fmt: skip
+        assert len(samples) == 2 and samples[-1].shape == (2,)
+        # Hovering: the HUD shows the slot's mean power (P0 + Pi on the momentum model).
+        np.testing.assert_allclose(samples[-1], result.energy_j[0] / 1.0, rtol=0.01)
+        if rotor_model == "momentum-constant-speed":
+            np.testing.assert_allclose(samples[-1], config.power.hover_power_w, rtol=0.01)

@@ -416,11 +416,8 @@ def write_ladder_report(ladder: dict[str, Any], out: Any, command: str) -> list[
     written = [atomic.write_json(folder / "ladder.json", ladder["summary"])]
     for name, rows in ladder["tables"].items():
         if rows:
-            fields = list(rows[0])
             written.append(
-                atomic.write_csv(
-                    folder / f"ladder_{name}.csv", fields, [[r[f] for f in fields] for r in rows]
-                )
+                atomic.write_csv(folder / f"ladder_{name}.csv", rows, header=list(rows[0]))
             )
     written.append(_plot_ladder(ladder, folder / "ladder_level_flight.png"))
     written.append(atomic.write_text(folder / "LADDER.md", _ladder_markdown(ladder, command)))
