@@ -1,6 +1,6 @@
 """Cascaded PID flight controller for N quadrotors, vectorised (no loop over drones).
 
-Loop chain (DESIGN.md section 2):
+Loop chain (docs/physics.md, "Low-level control"):
 
 1. position P with velocity feedforward: v_cmd = v_ref + K_p (p_ref - p); the horizontal norm
    of v_cmd is clipped to the reference's speed limit (the cruise speed V) and to

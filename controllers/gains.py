@@ -1,6 +1,6 @@
 """Gains and limits of the cascaded PID flight controller.
 
-Loop structure and default values follow DESIGN.md section 2 ("Low-level control"); they were
+Loop structure and default values follow docs/physics.md ("Low-level control"); they were
 tuned for a 2 kg X quadrotor with a 0.04 s first-order motor lag and the controller at 250 Hz
 (see tests/test_controllers.py for the closed-loop checks). Gains are per unit of mass or
 inertia (accelerations), so they carry over to other vehicle sizes.

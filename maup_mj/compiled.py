@@ -4,7 +4,7 @@ The NumPy implementations in :mod:`maup_mj.controllers` and :mod:`maup_mj.rotor_
 reference; this module computes exactly the same math (same operation order where it matters,
 ``fastmath`` off) with the loop over drones inside compiled kernels, so one controller step
 costs about a microsecond of Python overhead instead of hundreds of NumPy calls
-(DESIGN.md section 2, "Throughput design"). tests/test_compiled.py checks agreement to ~1e-9.
+(docs/physics.md, "One slot loop"). tests/test_compiled.py checks agreement to ~1e-9.
 
 Layers, from convenient to fast:
 
@@ -64,6 +64,38 @@ from maup_mj.controllers.governor import GovernorState, governor_step
 from maup_mj.controllers.trajectory import DEFAULT_ACCELERATION_LEAD_S
 from maup_mj.motor import P_INERTIA, motor_step
 from maup_mj.rotor_power import RotorPowerModel
+
+
+def _drop_stale_kernel_cache() -> None:
+    """Delete this module's numba cache when a module its kernels inline has changed.
+
+    numba keys a cached kernel on its own source file only, so after an edit (or a pull) of
+    the governor, BEMT or motor module the fused loop would keep running the old code. The
+    hash of those sources is kept next to the cache; a mismatch removes this module's entries.
+    """
+    import hashlib
+    from pathlib import Path
+
+    from maup_mj import bemt, motor
+    from maup_mj.controllers import governor
+
+    digest = hashlib.sha256()
+    for module in (governor, bemt, motor):
+        digest.update(Path(module.__file__).read_bytes())
+    cache = Path(__file__).resolve().parent / "__pycache__"
+    stamp = cache / "compiled.dependencies.sha256"
+    try:
+        if stamp.exists() and stamp.read_text() == digest.hexdigest():
+            return
+        for entry in cache.glob("compiled.*.nb[ic]"):
+            entry.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:
+        pass  # a read-only install: numba then does not cache here either
+
+
+_drop_stale_kernel_cache()
 
 # error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
 _jit = njit(cache=True, nogil=True, error_model="numpy")

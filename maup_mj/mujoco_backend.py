@@ -62,12 +62,13 @@ from maup_mj.swarm_model import SwarmModel, build_swarm, drone_prefix
 WAYPOINT_TOLERANCE_M = 0.5
 """A waypoint counts as reached when the drone ends the slot within this distance [m]."""
 
-BEMT_GAINS = ControllerGains(rate=RateGains(kp_yaw_per_s=4.0))
-"""Default gains with the bemt rotor: the yaw-rate gain halved (8 -> 4 /s). The motors'
+BEMT_GAINS = ControllerGains(rate=RateGains(kp_yaw_per_s=2.0))
+"""Default gains with the bemt rotor: the yaw-rate gain 2 /s instead of 8 /s. The motors'
 reaction torque J dOmega/dt, which the momentum models do not have, acts at once when the ESC
-changes a rotor's speed; with the default gain the yaw loop then chatters at the control
-rate's Nyquist frequency in fast flight (measured at 25-30 m/s: electrical power 2.1x shaft
-power), with 4 /s it does not."""
+changes a rotor's speed; with a high gain the yaw loop then chatters at the control rate's
+Nyquist frequency in fast flight (the rotor commands alternate every control period and the
+electrical power doubles). Measured at 30 m/s level flight: 8 and 4 /s chatter, 3 /s does
+not; 2 /s keeps a factor of about 2 from the edge."""
 
 DEFAULT_DRONES_PER_MODEL = 8
 """Drones per physics chunk (the fastest size measured, see the module docstring)."""

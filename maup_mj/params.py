@@ -6,7 +6,7 @@ properties (mass, inertia, rotor geometry, thrust limits, motor lag) live in
 ``assets/quadrotor.xml`` and are read from the compiled model by
 :mod:`maup_mj.vehicle`; tests check that both sources agree.
 
-Two named power-parameter sets are shipped (see DESIGN.md section 1):
+Two named power-parameter sets are shipped (see docs/paper-model.md):
 
 * ``"paper"`` -- Table I of the MAUP paper as published (P0 = 158.76 W). Default; use it to
   reproduce the paper's figures.

@@ -1,6 +1,6 @@
 """Per-rotor momentum-theory shaft power from measured thrust and hub air velocity.
 
-DESIGN.md section 2, "Rotor power from measured thrust". For rotor i with thrust T_i and air
+docs/physics.md, "Momentum rotor models". For rotor i with thrust T_i and air
 velocity at its hub expressed in the rotor frame (V_perp = axial inflow, positive *down*
 through the disc, i.e. positive when climbing; V_par = edgewise speed):
 

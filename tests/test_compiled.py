@@ -414,7 +414,7 @@ def test_rotor_power_matches_numpy(model_vehicle: QuadrotorProperties, mode: str
 
 
 def test_rotor_power_hover_equals_p0_plus_pi(model_vehicle: QuadrotorProperties) -> None:
-    """Hover with the 'paper' set's own weight: sum of rotor power is P0 + Pi (DESIGN.md 2)."""
+    """Hover with the 'paper' set's own weight: sum of rotor power is P0 + Pi (docs/paper-model.md)."""
     power = power_params("paper")
     model = RotorPowerModel.from_params(power, hover_thrust_n=power.weight_n / 4)
     compiled = CompiledRotorPower(model, 1)

@@ -1,7 +1,7 @@
 """Tests of the pure-NumPy flight controller (no MuJoCo): mixer, reference, cascade, closed loop.
 
 The closed-loop tests fly a small rigid-body model written here (semi-implicit Euler at 500 Hz,
-first-order motor lag 0.04 s, fuselage drag) with the vehicle numbers of DESIGN.md section 2.
+first-order motor lag 0.04 s, fuselage drag) with the vehicle numbers of docs/paper-model.md.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ CONTROL_DT_S = 0.004  # 250 Hz
 
 
 def design_vehicle() -> QuadrotorProperties:
-    """The DESIGN.md section 2 vehicle (test values; the project reads them from the MJCF)."""
+    """The docs/paper-model.md vehicle (test values; the project reads them from the MJCF)."""
     return QuadrotorProperties.x_layout(
         mass_kg=2.0387,
         inertia_kgm2=[0.0325, 0.0325, 0.0635],
@@ -508,7 +508,7 @@ def test_controller_rejects_bad_inputs(props: QuadrotorProperties) -> None:
 
 
 def test_closed_loop_40m_hop_reaches_goal(props: QuadrotorProperties) -> None:
-    """The slot manoeuvre of DESIGN.md: 40 m rest-to-rest at V = 20 m/s, a_max = 10 m/s^2."""
+    """The paper's slot manoeuvre (docs/paper-model.md): 40 m rest-to-rest at V = 20 m/s, a_max = 10 m/s^2."""
     n = 3
     sim = RigidBodyQuadrotors(props, n)
     sim.position[:, 2] = 50.0

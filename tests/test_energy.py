@@ -1,4 +1,4 @@
-"""The paper's closed-form energy model against the reference numbers of DESIGN.md."""
+"""The paper's closed-form energy model against the reference numbers of docs/paper-model.md."""
 
 import numpy as np
 import pytest

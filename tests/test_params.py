@@ -30,7 +30,7 @@ def test_unknown_power_set_names_the_choices():
 
 
 def test_zeng_profile_power_follows_from_rotor_geometry():
-    # P0 = delta/8 rho s A Omega^3 R^3 with delta 0.012, Omega 300 rad/s, R 0.4 m (DESIGN.md).
+    # P0 = delta/8 rho s A Omega^3 R^3 with delta 0.012, Omega 300 rad/s, R 0.4 m (docs/paper-model.md).
     p = PAPER_POWER
     without_area = 0.012 / 8 * p.air_density_kgpm3 * p.rotor_solidity * 300.0**3 * 0.4**3
     assert without_area == pytest.approx(158.76, abs=0.01)

@@ -85,7 +85,7 @@ def test_axial_power_is_parasite_power(power: PowerParams) -> None:
 
 
 def test_design_table_values() -> None:
-    """DESIGN.md section 1 table: P(V) of eq. 4, reproduced by the per-rotor model."""
+    """docs/paper-model.md table: P(V) of eq. 4, reproduced by the per-rotor model."""
     speeds = np.array([0.0, 10.0, 15.0, 20.0, 25.0, 30.0])
     table = {
         "paper": [247.39, 206.58, 221.15, 263.77, 338.13, 449.98],

@@ -1,7 +1,7 @@
 """Energy validation of the MuJoCo stack against the paper's kinematic model (issue 6).
 
 ``maup-mj validate-energy`` (:func:`add_validate_energy_command`) runs the experiments of
-DESIGN.md section 2 (:mod:`maup_mj.validation.experiments`), fits the calibrated slot-energy
+docs/physics.md (:mod:`maup_mj.validation.experiments`), fits the calibrated slot-energy
 surrogate (:mod:`maup_mj.surrogate`) and writes the report (:mod:`maup_mj.validation.report`).
 """
 

@@ -20,7 +20,7 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
         help="measure slot energy on the MuJoCo stack against the kinematic model (E1-E5) and "
         "fit the calibrated surrogate; writes a Markdown report, PNGs and CSVs",
         description=(
-            "Energy validation (DESIGN.md section 2): E1 hover, E2 steady level flight 0-30 m/s, "
+            "Energy validation (docs/physics.md): E1 hover, E2 steady level flight 0-30 m/s, "
             "E3 the paper's 4 s slots (hops d 0-40 m at V 10-30 m/s, a_max 10 and 15 m/s^2), E4 "
             "continuous flight through waypoints, E5 sensitivity to motor lag, gains and wind; fits "
             "the calibrated slot-energy surrogate. Energies in J, powers in W, speeds in m/s."

@@ -1,4 +1,4 @@
-"""The energy-validation experiments E1-E5 of DESIGN.md section 2 on the MuJoCo stack.
+"""The energy-validation experiments E1-E5 (docs/physics.md) on the MuJoCo stack.
 
 Each experiment returns rows (one dict per case or slot, keys with units, ready for CSV) and
 never asserts what it should find: the report states what was measured.
@@ -45,7 +45,7 @@ OBSERVER_PERIOD_S = 0.02
 
 MATRICE_100_HOVER_RATIO = 2.0
 """Electrical hover power of a DJI Matrice 100 over ideal momentum-theory hover power [-]
-(the real-world anchor of DESIGN.md section 2)."""
+(the real-world anchor in docs/paper-model.md)."""
 
 
 @dataclass(frozen=True)

@@ -777,7 +777,7 @@ def build_markdown(
                     _f(1 / float(hover["zeng_set_over_ideal"]), 3),
                 ],
                 [
-                    "DJI Matrice 100, electrical (DESIGN.md)",
+                    "DJI Matrice 100, electrical (docs/paper-model.md)",
                     _f(hover["matrice_100_over_ideal"], 1),
                     _f(1 / float(hover["matrice_100_over_ideal"]), 2),
                 ],
