@@ -93,7 +93,11 @@ class OraclePolicy:
         power = env.config.power
         if propulsion_power_w(scenario.speed_mps, power) >= power.hover_power_w:
             return HoverPolicy()(observations, env)
-        step = env.reachable_distance_m
+        return self.billiard(env, env.reachable_distance_m)
+
+    def billiard(self, env: BatchedMAUPEnv, step: float) -> np.ndarray:
+        """Actions of a hop of ``step`` [m] along the billiard path (see the class docstring)."""
+        scenario = env.config.scenario
         position = env.positions_m[..., :2]
         if self._heading is None or self._heading.shape != position.shape:
             self._heading = np.broadcast_to(

@@ -11,7 +11,7 @@ from tqdm.auto import tqdm
 from maup_mj.baselines import Policy
 from maup_mj.energy import slot_energy_j
 from maup_mj.finite import check_result
-from maup_mj.params import MAUPConfig, ScenarioParams
+from maup_mj.params import DEFAULT_ROTOR_MODEL, MAUPConfig, ScenarioParams
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
 MAX_WORLDS = {"kinematic": 256, "mujoco": 8}
@@ -132,6 +132,17 @@ def evaluate(
     for key, value in monitor_sums.items():
         result[key] = value / max(monitor_count, 1)
     result.update(_flight_quality_summary(quality, totals, episodes))
+    if backend == "mujoco":
+        from maup_mj.physics_bound import physics_bound_j
+
+        kwargs = backend_kwargs or {}
+        physics_bound = physics_bound_j(
+            config,
+            kwargs.get("rotor_model") or DEFAULT_ROTOR_MODEL,
+            kwargs.get("waypoint_mode", "stop"),
+        )
+        result["physics_bound_j"] = physics_bound
+        result["physics_ratio"] = float(all_energy.mean() / physics_bound)
     check_result(result, "evaluation result")  # no NaN / inf leaves (issue 12)
     return result
 

@@ -13,9 +13,13 @@ SHIPPED_POLICIES: dict[str, Path] = {
 """Trained policies that ship with the package, by name."""
 
 
+PHYSICS_POLICIES = ("physics-oracle",)
+"""Baselines that measure the physics stack (:mod:`maup_mj.physics_bound`)."""
+
+
 def policy_names() -> list[str]:
     """Names accepted by :func:`load_policy` besides checkpoint paths."""
-    return sorted(BASELINES) + sorted(SHIPPED_POLICIES)
+    return sorted(BASELINES) + list(PHYSICS_POLICIES) + sorted(SHIPPED_POLICIES)
 
 
 def load_policy(spec: str, config: MAUPConfig | None = None) -> Policy:
@@ -31,6 +35,10 @@ def load_policy(spec: str, config: MAUPConfig | None = None) -> Policy:
     """
     if spec in BASELINES:
         return BASELINES[spec]()
+    if spec == "physics-oracle":
+        from maup_mj.physics_bound import PhysicsOraclePolicy
+
+        return PhysicsOraclePolicy()
     path = SHIPPED_POLICIES.get(spec, Path(spec))
     if spec not in SHIPPED_POLICIES and not (path.suffix == ".pt" or path.exists()):
         raise ValueError(
