@@ -56,6 +56,7 @@ import importlib
 import json
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import mujoco
@@ -97,7 +98,8 @@ def _resolve(name: str) -> tuple[Callable[[float], dict[str, Any]], Callable[[di
 
 
 def _bare_rate(backend: Any, seconds: float, *, from_state: bool = False) -> float:
-    """Drone-steps/s of mj_step alone on the backend's models with constant controls.
+    """Drone-steps/s of mj_step alone on the backend's models with constant controls, the
+    models stepped on ``backend.threads`` threads like the stack's chunks.
 
     Args:
         backend: The backend whose physics chunks to step (copies of their data).
@@ -123,17 +125,31 @@ def _bare_rate(backend: Any, seconds: float, *, from_state: bool = False) -> flo
     starts = [mujoco.MjData(model) for model in models] if from_state else []
     for start, data, model in zip(starts, datas, models, strict=False):
         mujoco.mj_copyData(start, model, data)
+
+    def step(index: int) -> None:
+        model, data = models[index], datas[index]
+        if from_state:
+            mujoco.mj_copyData(data, model, starts[index])  # ~10 us, open loop stays short
+        mujoco.mj_step(model, data, steps)  # the bindings release the GIL while stepping
+
+    threads = min(backend.threads, len(models))
+    pool = ThreadPoolExecutor(threads) if threads > 1 else None
     calls = 0
     started = time.perf_counter()
-    while True:
-        for index, (model, data) in enumerate(zip(models, datas, strict=True)):
-            if from_state:
-                mujoco.mj_copyData(data, model, starts[index])  # ~10 us, open loop stays short
-            mujoco.mj_step(model, data, steps)
-        calls += 1
-        elapsed = time.perf_counter() - started
-        if elapsed >= seconds:
-            return calls * steps * backend.n_worlds * backend.n_uavs / elapsed
+    try:
+        while True:
+            if pool is None:
+                for index in range(len(models)):
+                    step(index)
+            else:
+                list(pool.map(step, range(len(models))))
+            calls += 1
+            elapsed = time.perf_counter() - started
+            if elapsed >= seconds:
+                return calls * steps * backend.n_worlds * backend.n_uavs / elapsed
+    finally:
+        if pool is not None:
+            pool.shutdown()
 
 
 def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple[float, float]:
@@ -170,7 +186,16 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
     for candidate in layouts.values():
         candidate.reset(rng.uniform(0.3 * side, 0.7 * side, (n_worlds, n_uavs, 2)))
     per_round = seconds / _ROUNDS
+    cores = backend.threads
     best: dict[str, float] = {}
+    # Single-thread figures of the same backend, measured in the same run.
+    for _ in range(_ROUNDS):
+        backend.threads = 1
+        bare = _bare_rate(backend, per_round)
+        stack, _ = _stack_rate(backend, rng, per_round)
+        best["single_bare"] = max(best.get("single_bare", 0.0), bare)
+        best["single_stack"] = max(best.get("single_stack", 0.0), stack)
+    backend.threads = cores
     # Rounds alternate between the figures so that a burst of load elsewhere on the machine
     # hits all of them; each figure keeps its best round.
     for _ in range(_ROUNDS):
@@ -197,6 +222,9 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
         "physics_models": backend.n_physics_models,
         "control_hz": backend.control_hz,
         "rotor_model": backend.rotor_model,
+        "threads": cores,
+        "single_thread_bare_steps_per_s": best["single_bare"],
+        "single_thread_stack_steps_per_s": best["single_stack"],
         "controller_us_per_call": _controller_us(backend, per_round),
     }
     if "_one_model" in layouts:
@@ -237,6 +265,42 @@ def bench_physics(seconds: float = 3.0) -> dict[str, Any]:
     return {
         "configs": [_measure_config(b, m, seconds) for b, m in PHYSICS_CONFIGS],
         "unit": "drone-physics-steps per second (drones x physics steps / wall s)",
+        "training": bench_training(),
+    }
+
+
+def bench_training(episodes: int = 16) -> dict[str, Any]:
+    """Wall-clock rate of MAUP training on the MuJoCo backend, learner updates included.
+
+    A ``maup-mj train --backend mujoco`` run of ``episodes`` episodes (M = 2, T = 200, the
+    default 8 parallel worlds and physics threads, 128 neurons, warm-up of one round) into a
+    temporary folder.
+    """
+    import tempfile
+
+    from maup_mj.train.trainer import Args, train
+
+    with tempfile.TemporaryDirectory() as folder:
+        args = Args(
+            out=f"{folder}/run",
+            backend="mujoco",
+            episodes=episodes,
+            warmup_episodes=8,
+            eval_every=10**9,
+            checkpoint_every=10**9,
+            progress=False,
+            tensorboard=False,
+        )
+        started = time.perf_counter()
+        train(args)
+        wall = time.perf_counter() - started
+    slots = episodes * MAUPConfig().scenario.n_slots
+    return {
+        "episodes": episodes,
+        "worlds": args.n_worlds,
+        "wall_s": wall,
+        "env_slots_per_s": slots / wall,
+        "episodes_per_hour": episodes / wall * 3600.0,
     }
 
 
@@ -257,12 +321,28 @@ def print_physics(figures: dict[str, Any]) -> None:
             f"{row['ratio_state']:>7.1%} {row['real_time_factor']:>11.1f} "
             f"{row['controller_us_per_call']:>11.0f}"
         )
+        print(
+            f"{'':>6} {'':>6} {'':>6} {row['single_thread_bare_steps_per_s']:>12,.0f} "
+            f"{row['single_thread_stack_steps_per_s']:>12,.0f}   (one thread; above: "
+            f"{row['threads']} threads)"
+        )
         if "bare_one_model_steps_per_s" in row:
             bare, stack = row["bare_one_model_steps_per_s"], row["stack_one_model_steps_per_s"]
             print(
                 f"{'':>6} {'':>6} {1:>6} {bare:>12,.0f} {stack:>12,.0f} {stack / bare:>7.1%}"
                 "  (the same worlds in one model)"
             )
+    if "training" in figures:
+        print_training(figures["training"])
+
+
+def print_training(training: dict[str, Any]) -> None:
+    """Print the training entry of :func:`bench_physics`."""
+    print(
+        f"training on MuJoCo: {training['episodes']} episodes ({training['worlds']} worlds) in "
+        f"{training['wall_s']:.1f} s: {training['env_slots_per_s']:.1f} env slots/s, "
+        f"{training['episodes_per_hour']:.0f} episodes/hour"
+    )
 
 
 def add_bench_command(subparsers: argparse._SubParsersAction) -> None:

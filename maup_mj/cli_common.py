@@ -184,10 +184,31 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
         help="MuJoCo backend: 'stop' flies, then hovers on each waypoint; 'through' arrives at "
         "the waypoint at the slot end and carries on (default %(default)s)",
     )
+    parser.add_argument(
+        "--threads",
+        type=_positive_int,
+        default=None,
+        help="MuJoCo backend: threads stepping the physics chunks in parallel (default: the "
+        "cores available to the process; results do not depend on it)",
+    )
 
 
 def physics_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     """MuJoCo backend keyword arguments for the physics options ({} on the kinematic one)."""
     if getattr(args, "backend", "kinematic") != "mujoco":
         return {}
-    return {"rotor_model": args.rotor_model, "waypoint_mode": args.waypoint_mode}
+    return {
+        "rotor_model": args.rotor_model,
+        "waypoint_mode": args.waypoint_mode,
+        "threads": args.threads,
+    }
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value

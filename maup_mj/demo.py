@@ -18,7 +18,7 @@ from typing import Any
 from maup_mj.atomic import ensure_folder, write_json, write_text
 from maup_mj.cli_common import seed_argument
 from maup_mj.evaluation import evaluate
-from maup_mj.params import MAUPConfig, ScenarioParams, power_params
+from maup_mj.params import POWER_SET_NAMES, MAUPConfig, ScenarioParams, power_params
 from maup_mj.registry import SHIPPED_POLICIES, load_policy
 
 DEFAULT_POLICY = "tiny-maup"
@@ -48,7 +48,7 @@ def add_demo_command(subparsers: argparse._SubParsersAction) -> None:
         "--speed", type=float, default=20.0, help="flight speed V in m/s (default %(default)s)"
     )
     parser.add_argument(
-        "--params", choices=["paper", "zeng"], default="paper", help="power parameter set"
+        "--params", choices=list(POWER_SET_NAMES), default="paper", help="power parameter set"
     )
     parser.add_argument(
         "--seed", type=seed_argument, default=0, help="seed (>= 0) of start, traffic and policy"
@@ -86,7 +86,7 @@ def run_demo(args: argparse.Namespace) -> int:
     )
     baselines: dict[str, dict[str, Any]] = {}
     if not args.no_baselines:
-        for name in (b for b in BASELINES if b != policy_name):
+        for name in (b for b in (*BASELINES, "physics-oracle") if b != policy_name):
             baselines[name] = evaluate(
                 load_policy(name, config), config, "mujoco", 1, args.seed, progress=True
             )
@@ -108,6 +108,9 @@ def _report(
     baselines: dict[str, dict[str, Any]],
     wall_s: float,
 ) -> dict[str, Any]:
+    from maup_mj.physics_bound import physics_bound_j
+
+    physics_bound = physics_bound_j(config)
     physics = video["energy_j"]
     kinematic = video["kinematic_energy_j"]
     rows = [
@@ -118,6 +121,8 @@ def _report(
             "physics_over_kinematic": physics / kinematic,
             "bound_j": video["bound_j"],
             "ratio_to_bound": video["ratio"],
+            "physics_bound_j": physics_bound,
+            "ratio_to_physics_bound": physics / physics_bound,
         }
     ]
     for name, result in baselines.items():
@@ -129,6 +134,8 @@ def _report(
                 "physics_over_kinematic": result["energy_j"] / result["kinematic_energy_j"],
                 "bound_j": result["bound_j"],
                 "ratio_to_bound": result["ratio"],
+                "physics_bound_j": physics_bound,
+                "ratio_to_physics_bound": result["energy_j"] / physics_bound,
             }
         )
     return {
@@ -153,21 +160,26 @@ def _markdown(report: dict[str, Any]) -> str:
         "",
         f"{scenario['n_uavs']} UAVs, {scenario['n_slots']} slots of {scenario['slot_s']} s, "
         f"V = {scenario['speed_mps']} m/s, power set '{report['power_set']}', seed {report['seed']}.",
-        "Physics energy: rotor power from simulated thrust; kinematic: eq. 5 for the distances "
-        "the policy commanded; bound: oracle lower bound of the kinematic model.",
+        "Physics energy: battery energy of the default rotor model (APC 16x8E propeller by "
+        "blade-element theory on a T-Motor MN4014 motor, docs/physics.md); kinematic: eq. 5 "
+        "for the distances the policy commanded; kinematic bound: oracle lower bound of eq. 5; "
+        "physics bound: the best stationary policy measured on the physics stack.",
         "",
-        "| policy | physics kJ | kinematic kJ | physics / kinematic | bound kJ | physics / bound |",
-        "|---|---|---|---|---|---|",
+        "| policy | physics kJ | kinematic kJ | physics / kinematic | kinematic bound kJ | "
+        "physics / kinematic bound | physics bound kJ | physics / physics bound |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in report["rows"]:
         lines.append(
             f"| {row['policy']} | {row['physics_energy_j'] / 1e3:.2f} | "
             f"{row['kinematic_energy_j'] / 1e3:.2f} | {row['physics_over_kinematic']:.4f} | "
-            f"{row['bound_j'] / 1e3:.2f} | {row['ratio_to_bound']:.4f} |"
+            f"{row['bound_j'] / 1e3:.2f} | {row['ratio_to_bound']:.4f} | "
+            f"{row['physics_bound_j'] / 1e3:.2f} | {row['ratio_to_physics_bound']:.4f} |"
         )
     lines += ["", "Energy terms of the demo policy (all UAVs):", ""]
     for key, value in report["energy_terms_j"].items():
-        lines.append(f"- {key}: {value / 1e3:.2f} kJ")
+        if value != 0.0:  # the bemt rotor has no momentum-theory induced / profile split
+            lines.append(f"- {key}: {value / 1e3:.2f} kJ")
     seen = ", ".join(f"{v:.2f}" for v in report["vehicles_seen_mean"])
     lines += [
         "",

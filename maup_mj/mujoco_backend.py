@@ -44,9 +44,11 @@ drones reach about 840k (``maup-mj bench physics`` prints both layouts).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -232,8 +234,9 @@ class MujocoBackend:
         power_every_physics_step: Evaluate the rotor power after every physics step instead
             of once per control period (slower; for accuracy checks).
         threads: Worker threads that step the physics chunks of the compiled slot loop in
-            parallel (the kernels release the GIL); 1 steps them one after another. Results
-            do not depend on it.
+            parallel (the kernels release the GIL); 1 steps them one after another; None
+            (default): :func:`available_cores`. Results do not depend on it (tested bit for
+            bit).
         waypoint_mode: ``"stop"`` (fly, then hover on the waypoint) or ``"through"`` (arrive
             at the waypoint at the slot end and carry on); see
             :mod:`maup_mj.controllers.governor`.
@@ -266,7 +269,7 @@ class MujocoBackend:
         camera_fovy_deg: float | None = None,
         drones_per_model: int | None = DEFAULT_DRONES_PER_MODEL,
         power_every_physics_step: bool = False,
-        threads: int = 1,
+        threads: int | None = None,
         waypoint_mode: str = "stop",
     ) -> None:
         if not isinstance(config, MAUPConfig):
@@ -294,8 +297,10 @@ class MujocoBackend:
                 f"drones_per_model must be an int >= 1 or None, got {drones_per_model!r}"
             )
 
+        if threads is None:
+            threads = available_cores()
         if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
-            raise ValueError(f"threads must be an int >= 1, got {threads!r}")
+            raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
         if waypoint_mode not in WAYPOINT_MODES:
             raise ValueError(f"waypoint_mode {waypoint_mode!r} is not one of {WAYPOINT_MODES}")
 
@@ -1144,6 +1149,21 @@ def _restore_values(
             _is_project_object(value) or isinstance(value, list | tuple)
         ):
             _restore_values(value, key, values, seen, depth + 1)
+
+
+def available_cores() -> int:
+    """CPU cores this process may use: its affinity mask, capped by a cgroup CPU quota."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    try:
+        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()[:2]
+        if quota != "max":
+            cores = min(cores, max(1, math.floor(int(quota) / int(period))))
+    except (OSError, ValueError):
+        pass  # no cgroup v2 quota visible
+    return max(1, cores)
 
 
 def _resolve_rotor_model(rotor_model: str | None, rotor_speed_mode: str | None) -> tuple[str, str]:

@@ -1,0 +1,37 @@
+"""The main job end to end at a tiny budget: `maup-mj demo` writes a video and an energy
+report with the kinematic and physics bounds and the baselines flown on physics."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from maup_mj.cli import main
+
+
+@pytest.mark.render
+def test_demo_writes_video_and_energy_report(tmp_path: Path) -> None:
+    from maup_mj.rendering import GLBackendError, select_gl_backend
+
+    try:
+        select_gl_backend()
+    except GLBackendError as error:
+        pytest.skip(f"no off-screen OpenGL backend: {error}")
+    out = tmp_path / "demo"
+    assert main(["demo", "--slots", "2", "--out", str(out)]) == 0
+    assert (out / "eval.mp4").stat().st_size > 1000
+    report = json.loads((out / "energy_report.json").read_text())
+    names = [row["policy"] for row in report["rows"]]
+    assert names[0] == "tiny-maup" and {"hover", "oracle", "physics-oracle"} <= set(names)
+    for row in report["rows"]:
+        assert row["physics_energy_j"] > 0.0
+        assert row["ratio_to_physics_bound"] == pytest.approx(
+            row["physics_energy_j"] / row["physics_bound_j"]
+        )
+    # The physics oracle flies the physics bound (hovering at V = 20 m/s in stop mode).
+    oracle = next(row for row in report["rows"] if row["policy"] == "physics-oracle")
+    assert oracle["ratio_to_physics_bound"] == pytest.approx(1.0, abs=2e-3)
+    markdown = (out / "energy_report.md").read_text()
+    assert "physics bound" in markdown and "tiny-maup" in markdown
