@@ -24,7 +24,7 @@ endif
 
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test lint format bench clean venv venv-dev policy
+.PHONY: demo test lint format bench clean venv venv-dev policy physics-policies physics-report
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -88,3 +88,39 @@ policy: $(VENV)/.installed
 		> maup_mj/checkpoints/tiny_maup_eval_mujoco.json
 	$(BIN)/maup-mj eval --policy tiny-maup --backend kinematic --episodes 16 --seed 0 --json \
 		> maup_mj/checkpoints/tiny_maup_eval_kinematic.json
+
+# Physics-trained Tiny MAUP at V = 10, 15 and 20 m/s (issue "trained and pruned on physics"),
+# each from random initialisation on the MuJoCo backend (default physics: bemt rotor, stop
+# waypoints, M = 2, T = 200, 8 parallel worlds on every core), pruned to 80 % with MuJoCo
+# fine-tuning; beside it a kinematic-trained, pruned Tiny MAUP with the same budget shape.
+# Checkpoints land in runs/physics-training/v{V}/{label}.pt for `maup-mj physics-report`.
+# Resumable: re-running skips finished steps (each writes its output last).
+PT := runs/physics-training
+PHYS_EPISODES ?= 400
+.PRECIOUS: $(PT)/v%/physics-tiny.pt $(PT)/v%/kinematic-tiny.pt
+PRUNE_EPISODES ?= 96
+$(PT)/v%/physics-tiny.pt: | $(VENV)/.installed
+	$(BIN)/maup-mj train --algo maup --hidden 16 --speed $* --backend mujoco \
+		--episodes $(PHYS_EPISODES) --seed 11 --eval-every 80 --eval-episodes 8 \
+		--out $(PT)/v$*/train-physics-tiny $(if $(wildcard $(PT)/v$*/train-physics-tiny/args.json),--resume,) \
+		--no-progress --no-tensorboard
+	cp $(PT)/v$*/train-physics-tiny/checkpoints/best.pt $@
+$(PT)/v%/physics-tiny-pruned.pt: $(PT)/v%/physics-tiny.pt
+	$(BIN)/maup-mj prune --checkpoint $< --sparsity 0.8 --schedule gradual --steps 2 \
+		--finetune-episodes $(PRUNE_EPISODES) --backend mujoco --eval-episodes 8 --seed 12 \
+		--out $@
+$(PT)/v%/kinematic-tiny.pt: | $(VENV)/.installed
+	$(BIN)/maup-mj train --algo maup --hidden 16 --speed $* --backend kinematic \
+		--episodes 480 --seed 11 --eval-every 160 --out $(PT)/v$*/train-kinematic-tiny \
+		--overwrite --no-progress --no-tensorboard
+	cp $(PT)/v$*/train-kinematic-tiny/checkpoints/best.pt $@
+$(PT)/v%/kinematic-tiny-pruned.pt: $(PT)/v%/kinematic-tiny.pt
+	$(BIN)/maup-mj prune --checkpoint $< --sparsity 0.8 --schedule gradual --steps 4 \
+		--finetune-episodes 320 --backend kinematic --seed 12 --out $@
+
+physics-policies: $(foreach v,10 15 20,$(PT)/v$(v)/physics-tiny-pruned.pt $(PT)/v$(v)/kinematic-tiny-pruned.pt)
+
+physics-report: physics-policies
+	$(BIN)/maup-mj physics-report --runs $(PT) --speeds 10 15 20 --episodes 16 \
+		--out reports/physics-training
+

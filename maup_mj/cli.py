@@ -39,6 +39,7 @@ _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.reproduce", "add_reproduce_command"),
     ("maup_mj.bench", "add_bench_command"),
     ("maup_mj.distributed.sweep", "add_sweep_command"),
+    ("maup_mj.physics_report", "add_physics_report_command"),
 )
 """Subcommands registered by the modules that implement them: (module, register function)."""
 

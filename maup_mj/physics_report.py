@@ -1,0 +1,227 @@
+"""``maup-mj physics-report``: policies trained on physics against policies trained on eq. 5.
+
+Every policy is evaluated on the MuJoCo backend (default physics) for ``--episodes``
+episodes from start seeds no training run uses (:data:`EVAL_SEED`), with the mean and the 95 %
+interval of the episode energy (Student t), next to the baselines (Hover, Random, the
+kinematic Oracle's moves, the physics oracle) and the physics bound; the trained policies are
+also evaluated on the kinematic model (the reverse transfer). Checkpoints are found by
+convention: ``RUNS/v{speed}/{label}.pt`` (the label names the policy in the report), so
+``make physics-policies`` or any hand-made run can feed it.
+
+Writes ``results.csv``, ``results.png`` and ``README.md`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+EVAL_SEED = 500_000
+"""First start seed of the report's evaluations (training runs use small seeds and their own
+evaluation seeds seed + 1e6)."""
+
+BASELINE_POLICIES = ("hover", "random", "oracle", "physics-oracle")
+
+
+def _interval(values: list[float]) -> tuple[float, float]:
+    """(mean, half width of the 95 % Student t interval)."""
+    from scipy.stats import t
+
+    data = np.asarray(values, dtype=float)
+    if data.size < 2:
+        return float(data.mean()), float("nan")
+    half = t.ppf(0.975, data.size - 1) * data.std(ddof=1) / math.sqrt(data.size)
+    return float(data.mean()), float(half)
+
+
+def _evaluate(spec: str, config: Any, backend: str, episodes: int) -> dict[str, Any]:
+    from maup_mj.evaluation import evaluate
+    from maup_mj.registry import load_policy
+
+    result = evaluate(load_policy(spec, config), config, backend, episodes, EVAL_SEED)
+    mean, half = _interval(result["per_episode_energy_j"])
+    row = {
+        "energy_j": mean,
+        "ci95_j": half,
+        "out_of_area": result["out_of_area"],
+        "kinematic_bound_j": result["bound_j"],
+    }
+    if backend == "mujoco":
+        row["physics_bound_j"] = result["physics_bound_j"]
+    return row
+
+
+def run_report(
+    runs: Path, speeds: list[float], episodes: int, progress: bool = True
+) -> list[dict[str, Any]]:
+    """Evaluate every checkpoint under ``runs`` and the baselines at each speed."""
+    from maup_mj.params import MAUPConfig
+
+    rows = []
+    for speed in speeds:
+        config = MAUPConfig().with_scenario(speed_mps=speed)
+        folder = runs / f"v{speed:g}"
+        checkpoints = sorted(folder.glob("*.pt")) if folder.is_dir() else []
+        entries = [(name, name, "baseline") for name in BASELINE_POLICIES]
+        entries += [(path.stem, str(path), "trained") for path in checkpoints]
+        for label, spec, kind in entries:
+            if progress:
+                print(f"  V = {speed:g} m/s: {label}", file=sys.stderr)
+            physics = _evaluate(spec, config, "mujoco", episodes)
+            row = {
+                "speed_mps": speed,
+                "policy": label,
+                "kind": kind,
+                "mujoco_energy_j": physics["energy_j"],
+                "mujoco_ci95_j": physics["ci95_j"],
+                "mujoco_out_of_area": physics["out_of_area"],
+                "physics_bound_j": physics["physics_bound_j"],
+                "physics_ratio": physics["energy_j"] / physics["physics_bound_j"],
+                "physics_ratio_ci95": physics["ci95_j"] / physics["physics_bound_j"],
+                "kinematic_bound_j": physics["kinematic_bound_j"],
+            }
+            if kind == "trained":
+                kinematic = _evaluate(spec, config, "kinematic", episodes)
+                row["kinematic_energy_j"] = kinematic["energy_j"]
+                row["kinematic_ratio"] = kinematic["energy_j"] / kinematic["kinematic_bound_j"]
+                row["kinematic_out_of_area"] = kinematic["out_of_area"]
+            rows.append(row)
+    return rows
+
+
+FIELDS = (
+    "speed_mps",
+    "policy",
+    "kind",
+    "mujoco_energy_j",
+    "mujoco_ci95_j",
+    "mujoco_out_of_area",
+    "physics_bound_j",
+    "physics_ratio",
+    "physics_ratio_ci95",
+    "kinematic_bound_j",
+    "kinematic_energy_j",
+    "kinematic_ratio",
+    "kinematic_out_of_area",
+)
+
+
+def _plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from maup_mj import atomic
+
+    speeds = sorted({row["speed_mps"] for row in rows})
+    labels = sorted({row["policy"] for row in rows}, key=lambda n: (n not in BASELINE_POLICIES, n))
+    fig, ax = plt.subplots(figsize=(max(8, 1.2 * len(labels) * len(speeds) / 2), 4.5))
+    width = 0.8 / len(labels)
+    for j, label in enumerate(labels):
+        values, errors = [], []
+        for speed in speeds:
+            match = [r for r in rows if r["speed_mps"] == speed and r["policy"] == label]
+            values.append(match[0]["physics_ratio"] if match else np.nan)
+            errors.append(match[0]["physics_ratio_ci95"] if match else 0.0)
+        ax.bar(np.arange(len(speeds)) + j * width, values, width, yerr=errors, label=label)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xticks(np.arange(len(speeds)) + 0.4 - width / 2, [f"V = {s:g} m/s" for s in speeds])
+    ax.set_ylabel("episode energy on MuJoCo / physics bound")
+    ax.set_ylim(0.9, None)
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    atomic.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def _markdown(rows: list[dict[str, Any]], command: str, episodes: int) -> str:
+    lines = [
+        "# Physics-trained against kinematic-trained policies",
+        "",
+        f"Generated by `{command}`. Every policy flies {episodes} episodes on the MuJoCo backend",
+        "(default physics: bemt rotor, stop waypoints; M = 2, T = 200) from start seeds",
+        f"{EVAL_SEED}.. that no training run used; mean episode energy (all UAVs) with its 95 %",
+        "Student-t interval, over the physics bound (`maup_mj/physics_bound.py`). Trained",
+        "policies are also flown on the kinematic model (reverse transfer, ratio to eq. 5's bound).",
+        "",
+        "| V m/s | policy | MuJoCo kJ | 95 % +- kJ | / physics bound | left area | kinematic / eq. 5 bound |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        kinematic = row.get("kinematic_ratio")
+        lines.append(
+            f"| {row['speed_mps']:g} | {row['policy']} | {row['mujoco_energy_j'] / 1e3:.2f} | "
+            f"{row['mujoco_ci95_j'] / 1e3:.2f} | {row['physics_ratio']:.4f} | "
+            f"{row['mujoco_out_of_area']} | "
+            + ("-" if kinematic is None else f"{kinematic:.4f}")
+            + " |"
+        )
+    lines += ["", "![ratio to the physics bound](results.png)", ""]
+    return "\n".join(lines)
+
+
+def write_report(rows: list[dict[str, Any]], out: Path, command: str, episodes: int) -> None:
+    """``results.csv``, ``results.png`` and ``README.md`` in ``out`` (atomic writes)."""
+    from maup_mj import atomic
+
+    folder = atomic.ensure_folder(out, option="--out")
+    atomic.write_csv(folder / "results.csv", rows, header=list(FIELDS))
+    _plot(rows, folder / "results.png")
+    atomic.write_text(folder / "README.md", _markdown(rows, command, episodes))
+
+
+def add_physics_report_command(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``maup-mj physics-report``."""
+    parser = subparsers.add_parser(
+        "physics-report",
+        help="evaluate physics- and kinematic-trained policies on MuJoCo against the physics bound",
+        description=__doc__.splitlines()[0],
+    )
+    parser.add_argument(
+        "--runs",
+        type=Path,
+        default=Path("runs/physics-training"),
+        help="folder with v{speed}/{label}.pt checkpoints (default %(default)s)",
+    )
+    parser.add_argument(
+        "--speeds", type=float, nargs="+", default=[10.0, 15.0, 20.0], help="speeds V in m/s"
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=16, help="evaluation episodes per point (default 16)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("reports/physics-training"),
+        help="output folder (default %(default)s)",
+    )
+    parser.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.episodes < 2:
+        raise ValueError(f"--episodes {args.episodes}: an interval needs at least 2 episodes")
+    rows = run_report(args.runs, args.speeds, args.episodes)
+    command = "maup-mj physics-report " + " ".join(
+        [
+            "--runs",
+            shlex.quote(args.runs.as_posix()),
+            "--speeds",
+            *[f"{s:g}" for s in args.speeds],
+            "--episodes",
+            str(args.episodes),
+            "--out",
+            shlex.quote(args.out.as_posix()),
+        ]
+    )
+    write_report(rows, args.out, command, args.episodes)
+    print(f"physics-training report written to {args.out / 'README.md'}")
+    return 0
