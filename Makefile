@@ -67,27 +67,25 @@ bench: $(VENV)/.installed
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
 
-# The shipped Tiny MAUP policy (maup_mj/checkpoints/), default scenario (M = 2, V = 20 m/s,
-# paper power set): kinematic pretraining; gradual L1 pruning to 80 % with kinematic
-# fine-tuning; final fine-tuning on the MuJoCo stack at the same sparsity (the magnitude
-# masks are kept); a deployable copy without critics; seeded evaluations on both backends.
+# The shipped Tiny MAUP policies (maup_mj/checkpoints/tiny_maup_v{10,15,20}.pt): the
+# physics-trained, pruned Tiny MAUP of `physics-policies` below for each speed, exported
+# without learner state, with seeded evaluations on both backends. `--policy tiny-maup`
+# picks the file for the scenario's speed.
 SHIP := runs/ship
-policy: $(VENV)/.installed
-	$(BIN)/maup-mj train --algo maup --hidden 16 --speed 20 --episodes 480 --seed 1 \
-		--eval-every 160 --out $(SHIP)/pretrain --overwrite --no-progress --no-tensorboard
-	$(BIN)/maup-mj prune --checkpoint $(SHIP)/pretrain/checkpoints/best.pt --sparsity 0.8 \
-		--schedule gradual --steps 4 --finetune-episodes 320 --backend kinematic \
-		--seed 2 --out $(SHIP)/pruned_kinematic.pt
-	$(BIN)/maup-mj prune --checkpoint $(SHIP)/pruned_kinematic.pt --sparsity 0.8 \
-		--schedule oneshot --finetune-episodes 96 --backend mujoco --eval-episodes 8 \
-		--seed 3 --out $(SHIP)/tiny_maup.pt
-	$(BIN)/maup-mj export --checkpoint $(SHIP)/tiny_maup.pt --format policy --out $(SHIP)/deploy
+SHIP_SPEEDS := 10 15 20
+policy: physics-policies
 	mkdir -p maup_mj/checkpoints
-	cp $(SHIP)/deploy/policy.pt maup_mj/checkpoints/tiny_maup.pt
-	$(BIN)/maup-mj eval --policy tiny-maup --backend mujoco --episodes 4 --seed 0 --json \
-		> maup_mj/checkpoints/tiny_maup_eval_mujoco.json
-	$(BIN)/maup-mj eval --policy tiny-maup --backend kinematic --episodes 16 --seed 0 --json \
-		> maup_mj/checkpoints/tiny_maup_eval_kinematic.json
+	for v in $(SHIP_SPEEDS); do \
+		rm -rf $(SHIP)/deploy-v$$v && \
+		$(BIN)/maup-mj export --checkpoint $(PT)/v$$v/physics-tiny-pruned.pt --format policy \
+			--out $(SHIP)/deploy-v$$v && \
+		cp $(SHIP)/deploy-v$$v/policy.pt maup_mj/checkpoints/tiny_maup_v$$v.pt && \
+		$(BIN)/maup-mj eval --policy tiny-maup --speed $$v --backend mujoco --episodes 4 \
+			--seed 0 --json > maup_mj/checkpoints/tiny_maup_v$${v}_eval_mujoco.json && \
+		$(BIN)/maup-mj eval --policy tiny-maup --speed $$v --backend kinematic --episodes 16 \
+			--seed 0 --json > maup_mj/checkpoints/tiny_maup_v$${v}_eval_kinematic.json \
+		|| exit 1; \
+	done
 
 # Physics-trained Tiny MAUP at V = 10, 15 and 20 m/s (issue "trained and pruned on physics"),
 # each from random initialisation on the MuJoCo backend (default physics: bemt rotor, stop

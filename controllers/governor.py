@@ -24,6 +24,13 @@ Two waypoint modes:
 A hop that cannot be finished in its slot keeps flying in the next one from where it is; the
 backend reports it as not reached, with the residual distance.
 
+Short hops from rest are gentle: below :data:`DEFAULT_GENTLE_DISTANCE_M` the acceleration
+limit of the hop scales with its length, so a hop of d < d_gentle takes 2 sqrt(d_gentle /
+a_max) whatever d (a triangle profile peaking at sqrt(a_max d_gentle) d / d_gentle). Without
+this a 1 cm correction would be flown with the full a_max for a few milliseconds: a tilt kick
+that costs as much as a metre hop. Hops from a moving reference keep the full a_max (braking
+may need it).
+
 Acceleration preview: the acceleration handed to the controller is the governor's
 acceleration ``lead_s`` ahead, obtained by flying a copy of the governor forward in
 :data:`PREVIEW_SUBSTEPS` steps (position and velocity are not shifted). This cancels most of
@@ -54,6 +61,15 @@ the default cascade (attitude loop plus motor response)."""
 DEFAULT_THROUGH_SPEED_FACTOR = 1.5
 """In ``through`` mode the reference may fly up to this multiple of the cruise speed V to
 arrive at the waypoint at the slot end after a delay [-]."""
+
+DEFAULT_GENTLE_DISTANCE_M = 10.0
+"""A hop started from (near) rest that is shorter than this uses a proportionally lower
+acceleration limit, a_max d / d_gentle [m]: every such hop then takes the same
+2 sqrt(d_gentle / a_max) (2 s with the defaults) instead of a maximum-acceleration kick, so a
+centimetre correction costs centimetre energy (see the module docstring)."""
+
+GENTLE_START_SPEED_MPS = 0.5
+"""Reference speed below which a new waypoint counts as a start from rest [m/s]."""
 
 PREVIEW_SUBSTEPS = 3
 """Steps of the forward copy that gives the acceleration preview."""
@@ -325,17 +341,29 @@ def set_waypoints(
     max_accel_mps2: float,
     through: bool,
     through_speed_factor: float,
+    gentle_distance_m: float,
 ) -> None:
     """Give the masked drones new waypoints ``goal`` (N, 3) [m] at ``t0_s`` [s].
 
     Unmasked drones hold: their goal becomes their reference position and they stop there
-    (``stop`` mode). The reference position and velocity are never changed here.
+    (``stop`` mode). The reference position and velocity are never changed here. A masked
+    drone starting from (near) rest towards a goal closer than ``gentle_distance_m`` [m] gets
+    the acceleration limit ``max_accel_mps2 d / gentle_distance_m`` (0 disables this).
     """
     n = state.position_m.shape[0]
     for i in range(n):
         state.slot_end_s[i] = t0_s + slot_s
         state.cruise_speed_mps[i] = cruise_speed_mps
         state.max_accel_mps2[i] = max_accel_mps2
+        if mask[i] and gentle_distance_m > 0.0:
+            d = 0.0
+            speed = 0.0
+            for k in range(3):
+                d += (goal[i, k] - state.position_m[i, k]) ** 2
+                speed += state.velocity_mps[i, k] ** 2
+            d = math.sqrt(d)
+            if math.sqrt(speed) < GENTLE_START_SPEED_MPS and d < gentle_distance_m:
+                state.max_accel_mps2[i] = max_accel_mps2 * max(d / gentle_distance_m, 1e-6)
         if mask[i]:
             for k in range(3):
                 state.goal_m[i, k] = goal[i, k]
@@ -381,6 +409,8 @@ class ReferenceGovernor:
         mode: ``"stop"`` or ``"through"`` (see the module docstring).
         acceleration_lead_s: Acceleration preview [s] (>= 0).
         through_speed_factor: Bound on the ``through`` speed as a multiple of V (>= 1).
+        gentle_distance_m: Hops from rest shorter than this get a proportionally lower
+            acceleration limit [m] (>= 0; 0 disables).
     """
 
     def __init__(
@@ -389,6 +419,7 @@ class ReferenceGovernor:
         mode: str = "stop",
         acceleration_lead_s: float = DEFAULT_ACCELERATION_LEAD_S,
         through_speed_factor: float = DEFAULT_THROUGH_SPEED_FACTOR,
+        gentle_distance_m: float = DEFAULT_GENTLE_DISTANCE_M,
     ) -> None:
         if mode not in WAYPOINT_MODES:
             raise ValueError(f"waypoint mode {mode!r} is not one of {WAYPOINT_MODES}")
@@ -400,6 +431,11 @@ class ReferenceGovernor:
             raise ValueError(
                 f"through_speed_factor must be a finite number >= 1, got {through_speed_factor!r}"
             )
+        if not (math.isfinite(gentle_distance_m) and gentle_distance_m >= 0.0):
+            raise ValueError(
+                f"gentle_distance_m must be a finite number >= 0 m, got {gentle_distance_m!r}"
+            )
+        self.gentle_distance_m = float(gentle_distance_m)
         self.state = new_governor_state(n_drones)
         self.mode = mode
         self.acceleration_lead_s = float(acceleration_lead_s)
@@ -452,6 +488,7 @@ class ReferenceGovernor:
             float(max_accel_mps2),
             self.mode == "through",
             self.through_speed_factor,
+            self.gentle_distance_m,
         )
 
     def step(self, t_s: float, step_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -56,6 +56,7 @@ import numpy as np
 from maup_mj.backend import SlotResult
 from maup_mj.controllers.gains import ControllerGains, RateGains
 from maup_mj.controllers.governor import WAYPOINT_MODES, ReferenceGovernor, governor_rows
+from maup_mj.limits import check_backend_limits
 from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
 from maup_mj.propulsion import Propulsion
 from maup_mj.rotor_power import ROTOR_SPEED_MODES, RotorPowerModel
@@ -283,6 +284,8 @@ class MujocoBackend:
             gains = BEMT_GAINS if rotor_model == "bemt" else ControllerGains()
         elif not isinstance(gains, ControllerGains):
             raise ValueError(f"gains must be a ControllerGains, got {type(gains).__name__}")
+        # Speed and wind the vehicle can fly, also when the backend is built directly.
+        check_backend_limits(config, "mujoco", {"gains": gains, "wind_mps": wind_mps})
         wind = np.asarray(wind_mps, dtype=np.float64)
         if wind.shape != (3,) or not np.all(np.isfinite(wind)):
             raise ValueError(

@@ -70,6 +70,7 @@ class SlotEnergyCurve:
         return self.distances_m[k], float(energies[k])
 
 
+@functools.cache
 def _physics_source_hash() -> str:
     from maup_mj import bemt, compiled, motor, mujoco_backend
     from maup_mj.controllers import cascade, governor

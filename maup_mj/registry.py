@@ -7,10 +7,44 @@ from pathlib import Path
 from maup_mj.baselines import BASELINES, Policy
 from maup_mj.params import MAUPConfig
 
-SHIPPED_POLICIES: dict[str, Path] = {
-    "tiny-maup": Path(__file__).resolve().parent / "checkpoints" / "tiny_maup.pt",
-}
-"""Trained policies that ship with the package, by name."""
+CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+
+SHIPPED_SPEEDS_MPS = (10.0, 15.0, 20.0)
+"""Speeds V a shipped Tiny MAUP was trained for (power set ``paper``, M = 2, T = 200)."""
+
+SHIPPED_POWER_SET = "paper"
+
+
+def shipped_checkpoint(speed_mps: float) -> Path:
+    """The shipped Tiny MAUP trained for ``speed_mps`` (``checkpoints/tiny_maup_v{V}.pt``)."""
+    return CHECKPOINTS / f"tiny_maup_v{speed_mps:g}.pt"
+
+
+SHIPPED_POLICIES: dict[str, Path] = {"tiny-maup": shipped_checkpoint(20.0)}
+"""Trained policies that ship with the package, by name (the file for the default scenario;
+:func:`load_policy` picks the one trained for the scenario's speed)."""
+
+
+def _shipped_for(spec: str, config: MAUPConfig | None) -> Path:
+    """The shipped checkpoint of ``spec`` for ``config``'s speed and power set."""
+    if config is None:
+        return SHIPPED_POLICIES[spec]
+    speed = config.scenario.speed_mps
+    available = [v for v in SHIPPED_SPEEDS_MPS if shipped_checkpoint(v).is_file()]
+    listing = ", ".join(f"V = {v:g} m/s" for v in available) or "none"
+    if config.power.name != SHIPPED_POWER_SET:
+        raise ValueError(
+            f"no shipped {spec!r} for power set {config.power.name!r}: the shipped policies "
+            f"were trained with {SHIPPED_POWER_SET!r} at {listing} (make policy); train one "
+            "with `maup-mj train` for this set"
+        )
+    path = shipped_checkpoint(speed)
+    if not path.is_file():
+        raise ValueError(
+            f"no shipped {spec!r} trained for V = {speed:g} m/s; shipped: {listing} "
+            f"(power set {SHIPPED_POWER_SET!r}); pass --speed with one of them or a checkpoint"
+        )
+    return path
 
 
 PHYSICS_POLICIES = ("physics-oracle",)
@@ -39,7 +73,7 @@ def load_policy(spec: str, config: MAUPConfig | None = None) -> Policy:
         from maup_mj.physics_bound import PhysicsOraclePolicy
 
         return PhysicsOraclePolicy()
-    path = SHIPPED_POLICIES.get(spec, Path(spec))
+    path = _shipped_for(spec, config) if spec in SHIPPED_POLICIES else Path(spec)
     if spec not in SHIPPED_POLICIES and not (path.suffix == ".pt" or path.exists()):
         raise ValueError(
             f"unknown policy {spec!r}; expected one of {policy_names()} or a checkpoint path"

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from maup_mj import atomic
 from maup_mj.energy import slot_energy_j
 from maup_mj.params import POWER_SETS, PowerParams, power_params
 from maup_mj.rotor_power import ROTOR_SPEED_MODES, RotorPowerModel
@@ -555,8 +556,7 @@ def write_calibrations(path: Path, fits: Sequence[CalibratedSlotEnergy]) -> None
         "gravity_mps2": vehicle.gravity_mps2,
         "fits": [fit.to_json_dict() for fit in fits],
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(document, indent=2, allow_nan=False) + "\n")
+    atomic.write_text(path, json.dumps(document, indent=2, allow_nan=False) + "\n")
 
 
 def read_calibrations(path: Path) -> list[CalibratedSlotEnergy]:

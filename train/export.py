@@ -221,12 +221,11 @@ def export_onnx(member: nn.Sequential, obs_dim: int, path: Path) -> Path:
     """
     member = member.eval()
     example = torch.zeros(2, obs_dim)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with _quiet_onnx_exporter():
+    with atomic.atomic_path(path) as temporary, _quiet_onnx_exporter():
         torch.onnx.export(
             member,
             (example,),
-            str(path),
+            str(temporary),
             input_names=["observation"],
             output_names=["action"],
             dynamic_shapes=({0: torch.export.Dim("batch")},),

@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from maup_mj import atomic
 from maup_mj.controllers.gains import ControllerGains
 from maup_mj.energy import crossover_speed_mps, propulsion_power_w
 from maup_mj.surrogate import CalibratedSlotEnergy
@@ -44,10 +45,10 @@ TRACE_CSV_PERIOD_S = 0.02
 def write_csv(path: Path, rows: Sequence[Row]) -> None:
     """Write rows (dicts with the same keys) to ``path``; floats with 6 significant digits."""
     if not rows:
-        path.write_text("")
+        atomic.write_text(path, "")
         return
     columns = list(rows[0])
-    with path.open("w", newline="") as handle:
+    with atomic.atomic_open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(columns)
         for row in rows:
@@ -88,7 +89,7 @@ def _one(rows: Sequence[Row], **match: float | str) -> Row | None:
 
 def _save(fig: plt.Figure, path: Path) -> None:
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    atomic.write_with(path, lambda temporary: fig.savefig(temporary, dpi=DPI, format="png"))
     plt.close(fig)
 
 
@@ -1162,6 +1163,6 @@ def write_report(
         plot(out / name)
         if (out / name).exists():
             written.append(name)
-    (out / "README.md").write_text(build_markdown(data, fits, checks, scores, command))
+    atomic.write_text(out / "README.md", build_markdown(data, fits, checks, scores, command))
     written.append("README.md")
     return tuple(written)
