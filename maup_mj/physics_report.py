@@ -112,6 +112,47 @@ FIELDS = (
 )
 
 
+STABLE_TOLERANCE = 0.01
+"""A run counts as stable from the first evaluation after which every evaluation's energy
+stays within this fraction of the final one."""
+
+
+def training_summary(runs: Path, speeds: list[float]) -> list[dict[str, Any]]:
+    """Episodes to stable and wall time of every training run under ``runs`` (from its CSVs)."""
+    import csv
+
+    summaries = []
+    for speed in speeds:
+        for folder in sorted((runs / f"v{speed:g}").glob("train-*")):
+            eval_csv, train_csv = folder / "eval.csv", folder / "train.csv"
+            if not (eval_csv.is_file() and train_csv.is_file()):
+                continue
+            with eval_csv.open() as handle:
+                evals = [row for row in csv.DictReader(handle)]
+            with train_csv.open() as handle:
+                trains = [row for row in csv.DictReader(handle)]
+            if not evals or not trains:
+                continue
+            energies = [float(row["energy_j"]) for row in evals]
+            final = energies[-1]
+            stable = int(evals[-1]["episode"])
+            for k in range(len(energies)):
+                if all(abs(e / final - 1.0) <= STABLE_TOLERANCE for e in energies[k:]):
+                    stable = int(evals[k]["episode"])
+                    break
+            summaries.append(
+                {
+                    "speed_mps": speed,
+                    "run": folder.name,
+                    "episodes": int(trains[-1]["episode"]),
+                    "episodes_to_stable": stable,
+                    "wall_s": float(trains[-1]["wall_s"]),
+                    "final_eval_energy_j": final,
+                }
+            )
+    return summaries
+
+
 def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib
 
@@ -142,7 +183,9 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def _markdown(rows: list[dict[str, Any]], command: str, episodes: int) -> str:
+def _markdown(
+    rows: list[dict[str, Any]], command: str, episodes: int, runs: list[dict[str, Any]]
+) -> str:
     lines = [
         "# Physics-trained against kinematic-trained policies",
         "",
@@ -164,18 +207,42 @@ def _markdown(rows: list[dict[str, Any]], command: str, episodes: int) -> str:
             + ("-" if kinematic is None else f"{kinematic:.4f}")
             + " |"
         )
+    if runs:
+        lines += [
+            "",
+            "Training runs (episodes to stable: the first evaluation after which every",
+            f"evaluation stays within {100 * STABLE_TOLERANCE:g} % of the last one; wall time",
+            "on this 2-core machine, shared with the other runs):",
+            "",
+            "| V m/s | run | episodes | episodes to stable | wall min | last eval kJ (its own backend) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for run in runs:
+            lines.append(
+                f"| {run['speed_mps']:g} | {run['run']} | {run['episodes']} | "
+                f"{run['episodes_to_stable']} | {run['wall_s'] / 60:.1f} | "
+                f"{run['final_eval_energy_j'] / 1e3:.2f} |"
+            )
     lines += ["", "![ratio to the physics bound](results.png)", ""]
     return "\n".join(lines)
 
 
-def write_report(rows: list[dict[str, Any]], out: Path, command: str, episodes: int) -> None:
-    """``results.csv``, ``results.png`` and ``README.md`` in ``out`` (atomic writes)."""
+def write_report(
+    rows: list[dict[str, Any]],
+    out: Path,
+    command: str,
+    episodes: int,
+    runs: list[dict[str, Any]] | None = None,
+) -> None:
+    """``results.csv``, ``training.csv``, ``results.png`` and ``README.md`` in ``out``."""
     from maup_mj import atomic
 
     folder = atomic.ensure_folder(out, option="--out")
     atomic.write_csv(folder / "results.csv", rows, header=list(FIELDS))
+    if runs:
+        atomic.write_csv(folder / "training.csv", runs, header=list(runs[0]))
     _plot(rows, folder / "results.png")
-    atomic.write_text(folder / "README.md", _markdown(rows, command, episodes))
+    atomic.write_text(folder / "README.md", _markdown(rows, command, episodes, runs or []))
 
 
 def add_physics_report_command(subparsers: argparse._SubParsersAction) -> None:
@@ -222,6 +289,6 @@ def _run(args: argparse.Namespace) -> int:
             shlex.quote(args.out.as_posix()),
         ]
     )
-    write_report(rows, args.out, command, args.episodes)
+    write_report(rows, args.out, command, args.episodes, training_summary(args.runs, args.speeds))
     print(f"physics-training report written to {args.out / 'README.md'}")
     return 0
