@@ -83,7 +83,11 @@ policy: physics-policies
 		$(BIN)/maup-mj eval --policy tiny-maup --speed $$v --backend mujoco --episodes 4 \
 			--seed 0 --json > maup_mj/checkpoints/tiny_maup_v$${v}_eval_mujoco.json && \
 		$(BIN)/maup-mj eval --policy tiny-maup --speed $$v --backend kinematic --episodes 16 \
-			--seed 0 --json > maup_mj/checkpoints/tiny_maup_v$${v}_eval_kinematic.json \
+			--seed 0 --json > maup_mj/checkpoints/tiny_maup_v$${v}_eval_kinematic.json && \
+		rm -rf $(SHIP)/deploy-kinematic-v$$v && \
+		$(BIN)/maup-mj export --checkpoint $(PT)/v$$v/kinematic-tiny-pruned.pt --format policy \
+			--out $(SHIP)/deploy-kinematic-v$$v && \
+		cp $(SHIP)/deploy-kinematic-v$$v/policy.pt maup_mj/checkpoints/tiny_maup_kinematic_v$$v.pt \
 		|| exit 1; \
 	done
 

@@ -19,7 +19,7 @@ from maup_mj.atomic import ensure_folder, write_json, write_text
 from maup_mj.cli_common import seed_argument
 from maup_mj.evaluation import evaluate
 from maup_mj.params import POWER_SET_NAMES, MAUPConfig, ScenarioParams, power_params
-from maup_mj.registry import SHIPPED_POLICIES, load_policy
+from maup_mj.registry import SHIPPED_POLICIES, load_policy, shipped_checkpoint
 
 DEFAULT_POLICY = "tiny-maup"
 BASELINES = ("hover", "oracle")
@@ -45,7 +45,11 @@ def add_demo_command(subparsers: argparse._SubParsersAction) -> None:
         "--uavs", type=int, default=2, help="number of UAVs M (default %(default)s)"
     )
     parser.add_argument(
-        "--speed", type=float, default=20.0, help="flight speed V in m/s (default %(default)s)"
+        "--speed",
+        type=float,
+        default=15.0,
+        help="flight speed V in m/s (default %(default)s: there the paper's model says to fly "
+        "d_max every slot, the physics says to hover)",
     )
     parser.add_argument(
         "--params", choices=list(POWER_SET_NAMES), default="paper", help="power parameter set"
@@ -69,10 +73,12 @@ def run_demo(args: argparse.Namespace) -> int:
     from maup_mj.video import VideoSettings, render_episode
 
     policy_name = args.policy
-    if policy_name in SHIPPED_POLICIES and not SHIPPED_POLICIES[policy_name].is_file():
+    if policy_name in SHIPPED_POLICIES and not any(
+        path.is_file() for path in SHIPPED_POLICIES.values()
+    ):
         raise ValueError(
-            f"the shipped policy {policy_name!r} is missing at {SHIPPED_POLICIES[policy_name]}; "
-            "produce it with the command in maup_mj/checkpoints/README.md"
+            f"the shipped policy {policy_name!r} is missing from {SHIPPED_POLICIES[policy_name].parent}; "
+            "produce it with `make policy` (maup_mj/checkpoints/README.md)"
         )
     scenario = ScenarioParams(n_uavs=args.uavs, n_slots=args.slots, speed_mps=args.speed)
     config = MAUPConfig(scenario=scenario, power=power_params(args.params))
@@ -86,7 +92,13 @@ def run_demo(args: argparse.Namespace) -> int:
     )
     baselines: dict[str, dict[str, Any]] = {}
     if not args.no_baselines:
-        for name in (b for b in (*BASELINES, "physics-oracle") if b != policy_name):
+        names = [*BASELINES, "physics-oracle"]
+        if (
+            policy_name == "tiny-maup"
+            and shipped_checkpoint(args.speed, "tiny-maup-kinematic").is_file()
+        ):
+            names.append("tiny-maup-kinematic")  # the same network trained on eq. 5
+        for name in (b for b in names if b != policy_name):
             baselines[name] = evaluate(
                 load_policy(name, config), config, "mujoco", 1, args.seed, progress=True
             )
@@ -176,6 +188,17 @@ def _markdown(report: dict[str, Any]) -> str:
             f"{row['bound_j'] / 1e3:.2f} | {row['ratio_to_bound']:.4f} | "
             f"{row['physics_bound_j'] / 1e3:.2f} | {row['ratio_to_physics_bound']:.4f} |"
         )
+    kinematic = next((r for r in report["rows"] if r["policy"] == "tiny-maup-kinematic"), None)
+    if kinematic is not None and report["rows"][0]["policy"] == "tiny-maup":
+        saved = 1.0 - report["rows"][0]["physics_energy_j"] / kinematic["physics_energy_j"]
+        lines += [
+            "",
+            f"Physics-aware training saved {100 * saved:.1f} % of the energy: the same Tiny MAUP "
+            "trained on the paper's kinematic model (`tiny-maup-kinematic`) flies these slots "
+            f"for {kinematic['physics_energy_j'] / 1e3:.2f} kJ on physics, the physics-trained "
+            f"one for {report['rows'][0]['physics_energy_j'] / 1e3:.2f} kJ (physics bound "
+            f"{report['rows'][0]['physics_bound_j'] / 1e3:.2f} kJ).",
+        ]
     lines += ["", "Energy terms of the demo policy (all UAVs):", ""]
     for key, value in report["energy_terms_j"].items():
         if value != 0.0:  # the bemt rotor has no momentum-theory induced / profile split

@@ -15,12 +15,18 @@ SHIPPED_SPEEDS_MPS = (10.0, 15.0, 20.0)
 SHIPPED_POWER_SET = "paper"
 
 
-def shipped_checkpoint(speed_mps: float) -> Path:
-    """The shipped Tiny MAUP trained for ``speed_mps`` (``checkpoints/tiny_maup_v{V}.pt``)."""
-    return CHECKPOINTS / f"tiny_maup_v{speed_mps:g}.pt"
+SHIPPED_STEMS = {"tiny-maup": "tiny_maup", "tiny-maup-kinematic": "tiny_maup_kinematic"}
+"""Shipped policy names and their file stems: ``tiny-maup`` trained on the MuJoCo physics,
+``tiny-maup-kinematic`` the same network trained on the paper's kinematic model (for
+comparison on physics)."""
 
 
-SHIPPED_POLICIES: dict[str, Path] = {"tiny-maup": shipped_checkpoint(20.0)}
+def shipped_checkpoint(speed_mps: float, name: str = "tiny-maup") -> Path:
+    """The shipped policy ``name`` trained for ``speed_mps`` (``checkpoints/{stem}_v{V}.pt``)."""
+    return CHECKPOINTS / f"{SHIPPED_STEMS[name]}_v{speed_mps:g}.pt"
+
+
+SHIPPED_POLICIES: dict[str, Path] = {name: shipped_checkpoint(20.0, name) for name in SHIPPED_STEMS}
 """Trained policies that ship with the package, by name (the file for the default scenario;
 :func:`load_policy` picks the one trained for the scenario's speed)."""
 
@@ -30,7 +36,7 @@ def _shipped_for(spec: str, config: MAUPConfig | None) -> Path:
     if config is None:
         return SHIPPED_POLICIES[spec]
     speed = config.scenario.speed_mps
-    available = [v for v in SHIPPED_SPEEDS_MPS if shipped_checkpoint(v).is_file()]
+    available = [v for v in SHIPPED_SPEEDS_MPS if shipped_checkpoint(v, spec).is_file()]
     listing = ", ".join(f"V = {v:g} m/s" for v in available) or "none"
     if config.power.name != SHIPPED_POWER_SET:
         raise ValueError(
@@ -38,7 +44,7 @@ def _shipped_for(spec: str, config: MAUPConfig | None) -> Path:
             f"were trained with {SHIPPED_POWER_SET!r} at {listing} (make policy); train one "
             "with `maup-mj train` for this set"
         )
-    path = shipped_checkpoint(speed)
+    path = shipped_checkpoint(speed, spec)
     if not path.is_file():
         raise ValueError(
             f"no shipped {spec!r} trained for V = {speed:g} m/s; shipped: {listing} "

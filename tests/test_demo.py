@@ -25,12 +25,13 @@ def test_demo_writes_video_and_energy_report(tmp_path: Path) -> None:
     report = json.loads((out / "energy_report.json").read_text())
     names = [row["policy"] for row in report["rows"]]
     assert names[0] == "tiny-maup" and {"hover", "oracle", "physics-oracle"} <= set(names)
+    assert "tiny-maup-kinematic" in names  # the same network trained on eq. 5
     for row in report["rows"]:
         assert row["physics_energy_j"] > 0.0
         assert row["ratio_to_physics_bound"] == pytest.approx(
             row["physics_energy_j"] / row["physics_bound_j"]
         )
-    # The physics oracle flies the physics bound (hovering at V = 20 m/s in stop mode).
+    # The physics oracle flies the physics bound (hovering at V = 15 m/s in stop mode).
     oracle = next(row for row in report["rows"] if row["policy"] == "physics-oracle")
     assert oracle["ratio_to_physics_bound"] == pytest.approx(1.0, abs=2e-3)
     markdown = (out / "energy_report.md").read_text()
