@@ -120,7 +120,21 @@ $(PT)/v%/kinematic-tiny-pruned.pt: $(PT)/v%/kinematic-tiny.pt
 	$(BIN)/maup-mj prune --checkpoint $< --sparsity 0.8 --schedule gradual --steps 4 \
 		--finetune-episodes 320 --backend kinematic --seed 12 --out $@
 
-physics-policies: $(foreach v,10 15 20,$(PT)/v$(v)/physics-tiny-pruned.pt $(PT)/v$(v)/kinematic-tiny-pruned.pt)
+# A second training seed at V = 15 m/s (same recipe, seeds 13 / 14).
+$(PT)/v%/physics-tiny-s13.pt: | $(VENV)/.installed
+	$(BIN)/maup-mj train --algo maup --hidden 16 --speed $* --backend mujoco \
+		--episodes $(PHYS_EPISODES) --seed 13 --eval-every 80 --eval-episodes 8 \
+		--out $(PT)/v$*/train-physics-tiny-s13 $(if $(wildcard $(PT)/v$*/train-physics-tiny-s13/args.json),--resume,) \
+		--no-progress --no-tensorboard
+	cp $(PT)/v$*/train-physics-tiny-s13/checkpoints/best.pt $@
+$(PT)/v%/physics-tiny-s13-pruned.pt: $(PT)/v%/physics-tiny-s13.pt
+	$(BIN)/maup-mj prune --checkpoint $< --sparsity 0.8 --schedule gradual --steps 2 \
+		--finetune-episodes $(PRUNE_EPISODES) --backend mujoco --eval-episodes 8 --seed 14 \
+		--out $@
+.PRECIOUS: $(PT)/v%/physics-tiny-s13.pt
+
+physics-policies: $(foreach v,10 15 20,$(PT)/v$(v)/physics-tiny-pruned.pt $(PT)/v$(v)/kinematic-tiny-pruned.pt) \
+	$(PT)/v15/physics-tiny-s13-pruned.pt
 
 physics-report: physics-policies
 	$(BIN)/maup-mj physics-report --runs $(PT) --speeds 10 15 20 --episodes 16 \

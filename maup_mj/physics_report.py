@@ -60,7 +60,8 @@ def _evaluate(spec: str, config: Any, backend: str, episodes: int) -> dict[str, 
 def run_report(
     runs: Path, speeds: list[float], episodes: int, progress: bool = True
 ) -> list[dict[str, Any]]:
-    """Evaluate every checkpoint under ``runs`` and the baselines at each speed."""
+    """Evaluate every checkpoint under ``runs`` and the baselines at each speed (Random with the
+    paper's rule: a move that would leave the area is replaced by hovering)."""
     from maup_mj.params import MAUPConfig
 
     rows = []
@@ -73,7 +74,9 @@ def run_report(
         for label, spec, kind in entries:
             if progress:
                 print(f"  V = {speed:g} m/s: {label}", file=sys.stderr)
-            physics = _evaluate(spec, config, "mujoco", episodes)
+            # Random flies with the paper's Random rule: a move leaving the area is a hover.
+            used = config.with_scenario(boundary="hover") if label == "random" else config
+            physics = _evaluate(spec, used, "mujoco", episodes)
             row = {
                 "speed_mps": speed,
                 "policy": label,
