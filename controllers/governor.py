@@ -136,6 +136,18 @@ def _clip_norm(x: float, y: float, z: float, limit: float) -> tuple:
 
 
 @_jit
+def _steer(speed: float, u: tuple, velocity: tuple, step_s: float, max_accel: float) -> tuple:
+    """Acceleration (norm <= max_accel) taking ``velocity`` to ``speed`` along ``u`` in one step."""
+    a, _ = _clip_norm(
+        (speed * u[0] - velocity[0]) / step_s,
+        (speed * u[1] - velocity[1]) / step_s,
+        (speed * u[2] - velocity[2]) / step_s,
+        max_accel,
+    )
+    return a
+
+
+@_jit
 def governor_acceleration(
     position: tuple,
     velocity: tuple,
@@ -166,20 +178,13 @@ def governor_acceleration(
     vx, vy, vz = velocity
     if d < _ARRIVED_TOLERANCE_M:
         # On the goal: stop (through mode only gets here between waypoints).
-        a, _ = _clip_norm(-vx / step_s, -vy / step_s, -vz / step_s, max_accel)
-        return a, -1.0
+        return _steer(0.0, (0.0, 0.0, 0.0), velocity, step_s, max_accel), -1.0
     ux, uy, uz = ex / d, ey / d, ez / d
     if through:
         if time_left_s <= 1e-9:
             return (0.0, 0.0, 0.0), -1.0  # due: carry on at the current velocity
         speed = min(through_speed_factor * cruise_speed, d / time_left_s)
-        a, _ = _clip_norm(
-            (speed * ux - vx) / step_s,
-            (speed * uy - vy) / step_s,
-            (speed * uz - vz) / step_s,
-            max_accel,
-        )
-        return a, -1.0
+        return _steer(speed, (ux, uy, uz), velocity, step_s, max_accel), -1.0
     along = vx * ux + vy * uy + vz * uz
     if along > 0.0 and along * along >= 2.0 * max_accel * d * (1.0 - 1e-6):
         # On the braking curve: the constant deceleration that stops on the goal.
@@ -196,13 +201,7 @@ def governor_acceleration(
     # Aim at the braking curve where the step will end, so the step does not overshoot it.
     ahead = max(d - max(along, 0.0) * step_s, 0.0)
     speed = min(cruise_speed, math.sqrt(2.0 * max_accel * ahead))
-    a, _ = _clip_norm(
-        (speed * ux - vx) / step_s,
-        (speed * uy - vy) / step_s,
-        (speed * uz - vz) / step_s,
-        max_accel,
-    )
-    return a, -1.0
+    return _steer(speed, (ux, uy, uz), velocity, step_s, max_accel), -1.0
 
 
 @_jit

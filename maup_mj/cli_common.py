@@ -120,15 +120,20 @@ def config_from_args(args: argparse.Namespace, *, policy: str | None = None) -> 
     return MAUPConfig(scenario=scenario, power=power_params(args.params))
 
 
-def seed_argument(text: str) -> int:
-    """argparse type of ``--seed``: an integer >= 0 (NumPy seeds cannot be negative)."""
+def _integer_at_least(text: str, minimum: int) -> int:
+    """argparse conversion of ``text`` to an integer >= ``minimum``."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be an integer >= 0")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{value} must be an integer >= {minimum}")
     return value
+
+
+def seed_argument(text: str) -> int:
+    """argparse type of ``--seed``: an integer >= 0 (NumPy seeds cannot be negative)."""
+    return _integer_at_least(text, 0)
 
 
 def print_json(obj: Any) -> None:
@@ -205,10 +210,4 @@ def physics_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
+    return _integer_at_least(text, 1)

@@ -684,6 +684,47 @@ def controller_kernel(
 
 
 @_jit
+def _control_to_reference(
+    params: np.ndarray,
+    memory: np.ndarray,
+    i: int,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    quat: np.ndarray,
+    omega: np.ndarray,
+    yaw_ref: np.ndarray,
+    reference: tuple,
+    out_reference: np.ndarray,
+    out_thrust: np.ndarray,
+    out_diag: np.ndarray,
+) -> bool:
+    """Store drone ``i``'s reference sample (position, velocity, acceleration, speed limit)
+    in ``out_reference`` and run its cascade step towards it; the mixer's saturation flag."""
+    ref_position, ref_velocity, ref_acceleration, speed_limit = reference
+    for k in range(3):
+        out_reference[i, REF_POSITION + k] = ref_position[k]
+        out_reference[i, REF_VELOCITY + k] = ref_velocity[k]
+        out_reference[i, REF_ACCELERATION + k] = ref_acceleration[k]
+    out_reference[i, REF_SPEED_LIMIT] = speed_limit
+    return _control_one(
+        params,
+        memory,
+        i,
+        _row3(position, i),
+        _row3(velocity, i),
+        (quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]),
+        _row3(omega, i),
+        ref_position,
+        ref_velocity,
+        ref_acceleration,
+        speed_limit,
+        yaw_ref[i],
+        out_thrust,
+        out_diag,
+    )
+
+
+@_jit
 def control_step_kernel(
     plan: np.ndarray,
     t_s: float,
@@ -726,30 +767,10 @@ def control_step_kernel(
     if _not_shape(out_reference, n, REF_WIDTH):
         raise ValueError("out_reference must have shape (N, REF_WIDTH)")
     for i in range(n):
-        ref_position, ref_velocity, ref_acceleration, speed_limit = _sample_one(
-            plan, i, t_s, lead_s
-        )
-        for k in range(3):
-            out_reference[i, REF_POSITION + k] = ref_position[k]
-            out_reference[i, REF_VELOCITY + k] = ref_velocity[k]
-            out_reference[i, REF_ACCELERATION + k] = ref_acceleration[k]
-        out_reference[i, REF_SPEED_LIMIT] = speed_limit
-        out_saturated[i] = _control_one(
-            params,
-            memory,
-            i,
-            _row3(position, i),
-            _row3(velocity, i),
-            (quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]),
-            _row3(omega, i),
-            ref_position,
-            ref_velocity,
-            ref_acceleration,
-            speed_limit,
-            yaw_ref[i],
-            out_thrust,
-            out_diag,
-        )
+        out_saturated[i] = _control_to_reference(
+            params, memory, i, position, velocity, quat, omega, yaw_ref,
+            _sample_one(plan, i, t_s, lead_s), out_reference, out_thrust, out_diag,
+        )  # fmt: skip
 
 
 @_jit
@@ -794,30 +815,11 @@ def governed_control_kernel(
     if _not_shape(governor.position_m, n, 3) or _not_shape(out_reference, n, REF_WIDTH):
         raise ValueError("governor and out_reference must have N rows")
     for i in range(n):
-        ref_position, ref_velocity, ref_acceleration, speed_limit = governor_step(
-            governor, i, t_s, period_s, lead_s, through_speed_factor
-        )
-        for k in range(3):
-            out_reference[i, REF_POSITION + k] = ref_position[k]
-            out_reference[i, REF_VELOCITY + k] = ref_velocity[k]
-            out_reference[i, REF_ACCELERATION + k] = ref_acceleration[k]
-        out_reference[i, REF_SPEED_LIMIT] = speed_limit
-        out_saturated[i] = _control_one(
-            params,
-            memory,
-            i,
-            _row3(position, i),
-            _row3(velocity, i),
-            (quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]),
-            _row3(omega, i),
-            ref_position,
-            ref_velocity,
-            ref_acceleration,
-            speed_limit,
-            yaw_ref[i],
-            out_thrust,
-            out_diag,
-        )
+        out_saturated[i] = _control_to_reference(
+            params, memory, i, position, velocity, quat, omega, yaw_ref,
+            governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor),
+            out_reference, out_thrust, out_diag,
+        )  # fmt: skip
 
 
 # --- Rotor power ------------------------------------------------------------------------------
@@ -1188,12 +1190,11 @@ def _start_control_period(
     step: int,
     t_s: float,
     period_s: float,
-    first_arrival_s: float,
-    last_arrival_s: float,
     drag_c: float,
     wind: np.ndarray,
     lead_s: float,
     through_speed_factor: float,
+    actuators: bool,
     layout: np.ndarray,
     mj_arrays: tuple,
     controller: tuple,
@@ -1202,7 +1203,12 @@ def _start_control_period(
     totals: np.ndarray,
     status: np.ndarray,
 ) -> int:
-    """State read and checks, drag work, controller, held commands (one control period start)."""
+    """State read and checks, drag work, controller, held commands (one control period start).
+
+    With ``actuators`` the mixer's thrusts are written to the motor actuators' controls (the
+    momentum rotor models); otherwise the rotor model applies its own forces and the
+    actuators stay at zero.
+    """
     qpos, qvel, ctrl, qfrc, _ = mj_arrays
     governor, params, memory, reference, thrust, diagnostics, saturated, yaw_ref = controller
     state, _, held = work
@@ -1244,12 +1250,6 @@ def _start_control_period(
         status[2] = diagnostics[worst, DIAG_TILT]
         return SLOT_TILTED
     has_wind = wind[0] != 0.0 or wind[1] != 0.0 or wind[2] != 0.0
-    if t_s >= last_arrival_s:
-        flight_share = 0.0  # nobody flies in this period: adding shaft x 0 changes nothing
-    elif t_s + period_s <= first_arrival_s:
-        flight_share = 1.0
-    else:
-        flight_share = -1.0  # per drone, below
     inverse_period = 1.0 / period_s
     for i in range(n):
         air = (
@@ -1261,8 +1261,9 @@ def _start_control_period(
         for c in range(3):
             held[i, _HELD_DRAG + c] = air[c] * scale
             qfrc[layout[i, LAYOUT_FORCE + c]] = held[i, _HELD_DRAG + c]
-        for r in range(_N_ROTORS):
-            ctrl[layout[i, LAYOUT_CTRL + r]] = thrust[i, r]
+        if actuators:
+            for r in range(_N_ROTORS):
+                ctrl[layout[i, LAYOUT_CTRL + r]] = thrust[i, r]
         totals[i, SLOT_PEAK_TILT] = max(totals[i, SLOT_PEAK_TILT], diagnostics[i, DIAG_TILT])
         error = 0.0
         jump = 0.0
@@ -1276,10 +1277,8 @@ def _start_control_period(
             totals[i, SLOT_SPEED_JUMP] = math.sqrt(jump)
         if saturated[i]:
             totals[i, SLOT_SATURATED] += 1.0
-        if flight_share >= 0.0:
-            held[i, _HELD_IN_FLIGHT] = flight_share
-        else:
-            held[i, _HELD_IN_FLIGHT] = _clip((arrival_s[i] - t_s) * inverse_period, 0.0, 1.0)
+        # Fraction of the period before the reference arrives (arrival_s is inf until then).
+        held[i, _HELD_IN_FLIGHT] = _clip((arrival_s[i] - t_s) * inverse_period, 0.0, 1.0)
         if has_wind:
             wind_body = _wind_in_body(state, i, wind)
             for c in range(3):
@@ -1414,8 +1413,6 @@ def fused_slot_kernel(
     t0_s: float,
     period_s: float,
     sample_dt_s: float,
-    first_arrival_s: float,
-    last_arrival_s: float,
     drag_c: float,
     wind: np.ndarray,
     lead_s: float,
@@ -1450,8 +1447,6 @@ def fused_slot_kernel(
         steps_per_sample: Physics steps per power sample (k or 1).
         t0_s: Slot start time [s]. period_s: Control period [s].
         sample_dt_s: Duration credited to each power sample [s].
-        first_arrival_s, last_arrival_s: Earliest and latest reference arrival of all drones
-            of the batch [s] (the in-flight split of MujocoBackend._run_slot_python).
         drag_c: 0.5 rho S_FP [kg/m]. wind: (3,) world wind [m/s]. lead_s: Reference
             acceleration preview [s]. through_speed_factor: ``through``-mode speed bound
             as a multiple of V (see :mod:`maup_mj.controllers.governor`).
@@ -1500,12 +1495,11 @@ def fused_slot_kernel(
                 step,
                 t0_s + step * period_s,
                 period_s,
-                first_arrival_s,
-                last_arrival_s,
                 drag_c,
                 wind,
                 lead_s,
                 through_speed_factor,
+                not bemt,
                 layout,
                 mj_arrays,
                 controller,
@@ -1517,11 +1511,6 @@ def fused_slot_kernel(
             if code != SLOT_OK:
                 status[1] = step
                 return code
-            if bemt:
-                ctrl = mj_arrays[2]
-                for i in range(layout.shape[0]):
-                    for r in range(_N_ROTORS):
-                        ctrl[layout[i, LAYOUT_CTRL + r]] = 0.0
         if bemt and s % steps_per_sample == 0:
             # Rotor loads and motor speeds, held over the sample like the actuator commands;
             # at a control period start the mixer's thrusts become rotor speed commands.
@@ -1657,7 +1646,6 @@ def _bemt_physics_step(
         torque = (0.0, 0.0, 0.0)
         power_in = 0.0
         power_shaft = 0.0
-        axial = 0.0
         for r in range(_N_ROTORS):
             r_pos = (positions[r, 0], positions[r, 1], positions[r, 2])
             hub = _hub_air_velocity(state, i, rows, r_pos, wind_body)
@@ -1690,7 +1678,6 @@ def _bemt_physics_step(
             )
             power_in += p_el
             power_shaft += q_aero * w
-            axial += thrust * hub[2]
             terms[i, TERM_AXIAL, r] += thrust * hub[2] * dt_s
         force_world = _rotate(rows, force)
         for c in range(3):

@@ -867,8 +867,6 @@ class MujocoBackend:
             float(t0),
             self.control_period_s,
             sample_dt,
-            -math.inf,  # arrivals are found during the slot: split every period per drone
-            math.inf,
             self.drag_coefficient_kgpm,
             self.wind_mps,
             self.reference.acceleration_lead_s,

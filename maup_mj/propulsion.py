@@ -111,6 +111,11 @@ class Propulsion:
             )
         )
 
+    @property
+    def hover_tip_speed_mps(self) -> float:
+        """Blade tip speed Omega_h R at the hover rotor speed [m/s]."""
+        return self.hover_speed_radps * self.table.radius_m
+
     def grid(self) -> np.ndarray:
         """The grid array of :func:`maup_mj.compiled.fused_slot_kernel` (BEMT_* columns)."""
         from maup_mj import compiled

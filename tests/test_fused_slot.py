@@ -227,8 +227,6 @@ def test_kernel_rejects_an_index_outside_mjdata() -> None:
             0.0,
             0.004,
             0.004,
-            0.0,
-            0.0,
             0.01,
             backend.wind_mps,
             0.0,

@@ -34,8 +34,11 @@ def test_momentum_hover_is_p0_plus_pi_by_construction(quick) -> None:
     entry = quick["rotor_models"]["momentum-constant-speed"]
     assert entry["hover_power_w"] == pytest.approx(247.39, abs=0.01)
     assert entry["level_flight_max_error_pct"] < 1.0  # eq. 4's own model: consistency
-    (check,) = quick["consistency_checks"]
-    assert "by construction" in check["kind"]
+    names = [check["name"] for check in quick["consistency_checks"]]
+    assert any("P0 + Pi" in name for name in names) and any("bemt" in name for name in names)
+    for check in quick["consistency_checks"]:
+        assert "by construction" in check["kind"]
+        assert check["error_pct"] < 0.01  # what holds by construction holds tightly
 
 
 def test_bemt_pays_motor_losses_and_is_not_eq4(quick) -> None:

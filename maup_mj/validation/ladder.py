@@ -273,16 +273,12 @@ def run_ladder(settings: LadderSettings, *, independent: bool = True) -> dict[st
         settings: What to fly.
         independent: Also run the independent checks of the rotor model.
     """
-    from maup_mj.propulsion import Propulsion
-
     models: dict[str, Any] = {}
     tables: dict[str, Any] = {}
     fitted: PowerParams | None = None
     if "bemt" in settings.rotor_models:
         level = level_flight_power_w("bemt", settings.level_speeds_mps)
-        propulsion = Propulsion.default(PAPER_POWER.air_density_kgpm3, 5.0)
-        tip_speed = propulsion.hover_speed_radps * propulsion.table.radius_m
-        fitted = fit_power_params(level, tip_speed)
+        fitted = fit_power_params(level, _vehicle_propulsion().hover_tip_speed_mps)
         tables["level_bemt"] = level
     for name in settings.rotor_models:
         power = _kinematic_params(name, fitted)
@@ -327,9 +323,37 @@ def run_ladder(settings: LadderSettings, *, independent: bool = True) -> dict[st
     return {"summary": result, "tables": tables}
 
 
+def _vehicle():
+    from maup_mj.vehicle import load_quadrotor_model, read_vehicle
+
+    return read_vehicle(load_quadrotor_model())
+
+
+def _vehicle_propulsion():
+    """The bemt propulsion unit of the MJCF vehicle (hover thrust m g / n from the model)."""
+    from maup_mj.propulsion import Propulsion
+
+    return Propulsion.default(PAPER_POWER.air_density_kgpm3, _vehicle().hover_thrust_n)
+
+
 def consistency_checks(models: dict[str, Any]) -> list[dict[str, Any]]:
-    """Agreements that hold by construction (labelled so): momentum hover = P0 + Pi."""
+    """Agreements that hold by construction (labelled so): momentum hover = P0 + Pi, and the
+    bemt rotor's hover shaft power = the propeller's hover point solved by the BEMT itself."""
     checks = []
+    if "bemt" in models and models["bemt"]["hover_shaft_power_w"] is not None:
+        from maup_mj.bemt import hover_point, load_propeller
+
+        propulsion = _vehicle_propulsion()
+        point = hover_point(load_propeller(), propulsion.hover_thrust_n)
+        expected = _vehicle().n_rotors * point.power_w
+        checks.append(
+            {
+                "name": "bemt hover shaft power = n x the BEMT hover point (direct solve)",
+                "kind": "consistency check (true by construction, up to the table's "
+                "interpolation and the controller's residual motion)",
+                "error_pct": abs(models["bemt"]["hover_shaft_power_w"] / expected - 1.0) * 100.0,
+            }
+        )
     for name in ("momentum-constant-speed",):
         if name in models and models[name]["hover_power_w"] is not None:
             measured = models[name]["hover_power_w"]
@@ -385,12 +409,9 @@ def independent_checks() -> list[dict[str, Any]]:
 
 def fitted_params_record(settings: LadderSettings, command: str) -> dict[str, Any]:
     """The ``fitted`` set from the bemt level flights, with provenance (for the data file)."""
-    from maup_mj.propulsion import Propulsion
-
     level = level_flight_power_w("bemt", settings.level_speeds_mps)
-    propulsion = Propulsion.default(PAPER_POWER.air_density_kgpm3, 5.0)
-    tip_speed = propulsion.hover_speed_radps * propulsion.table.radius_m
-    fitted = fit_power_params(level, tip_speed)
+    propulsion = _vehicle_propulsion()
+    fitted = fit_power_params(level, propulsion.hover_tip_speed_mps)
     return {
         "params": asdict(fitted),
         "provenance": {
@@ -515,6 +536,11 @@ def _ladder_markdown(ladder: dict[str, Any], command: str) -> str:
     lines += [
         "",
         "## Consistency checks (true by construction)",
+        "",
+        "The momentum models' hover and level-flight agreement with eq. 4 holds by",
+        "construction (they use eq. 4's own P0, kappa and A); bemt's level-flight error is the",
+        "residual of eq. 4 fitted to those same flights. Neither is evidence for the physics;",
+        "the evidence is the next section (measured data and an independent code).",
         "",
         "| check | error % |",
         "|---|---|",

@@ -550,10 +550,14 @@ def _findings(
     lines: list[str] = []
     lines.append(
         f"Hover (E1): the MuJoCo stack draws {_f(hover['measured_power_w'], 2)} W against "
-        f"P0 + Pi = {_f(hover['model_power_w'], 2)} W ({_f(hover['error_pct'], 4)} %). That is "
+        f"P0 + Pi = {_f(hover['model_power_w'], 2)} W ({_f(hover['error_pct'], 4)} %; a "
+        "consistency check, true by construction: this momentum rotor model uses eq. 4's own "
+        "P0, kappa and A). That is "
         f"{_f(hover['measured_over_ideal'], 2)}x the ideal momentum-theory hover power "
         f"{_f(hover['ideal_power_w'], 1)} W (figure of merit {_f(hover['figure_of_merit'], 3)}); "
-        f"the real-world reference (DJI Matrice 100) is about {_f(hover['matrice_100_over_ideal'], 1)}x, the "
+        f"the real-world reference (DJI Matrice 100, a different vehicle: a plausibility "
+        f"anchor cited in docs/paper-model.md, not evidence for this model) is about "
+        f"{_f(hover['matrice_100_over_ideal'], 1)}x, the "
         f"zeng set gives {_f(hover['zeng_set_over_ideal'], 2)}x and the paper set "
         f"{_f(hover['paper_set_over_ideal'], 2)}x."
     )
@@ -564,7 +568,9 @@ def _findings(
         f"Steady level flight (E2): the measured power is within {_f(abs(float(worst['error_pct'])), 2)} % of "
         f"eq. 4 at every speed from {min(r['speed_mps'] for r in level):g} to {max(r['speed_mps'] for r in level):g} m/s "
         f"(largest at {worst['speed_mps']:g} m/s: {_f(worst['measured_power_w'], 1)} W vs {_f(worst['eq4_power_w'], 1)} W) "
-        f"and within {_f(worst_trim, 3)} % of the per-rotor model at trim"
+        f"and within {_f(worst_trim, 3)} % of the per-rotor model at trim (both consistency "
+        "checks: the rotor model is built from eq. 4's constants; independent evidence for the "
+        "default rotor is in LADDER.md)"
     )
     profile_gap = float(worst["eq4_blade_w"]) - float(worst["profile_w"])
     if (
@@ -686,7 +692,8 @@ def _findings(
         lines.append(
             "Continuous flight (E4) through the same waypoints without stopping costs "
             f"{_f(min(float(r['leg_ratio']) for r in legs), 3)}-{_f(max(float(r['leg_ratio']) for r in legs), 3)}x "
-            "P(V) d / V per leg: there the closed form holds."
+            "P(V) d / V per leg: there the closed form holds (a consistency check of the "
+            "loop, not evidence: eq. 4's own constants)."
         )
     paced = _one(data.level.paced_rows, distance_m=40.0)
     rest = _one(data.case_rows, speed_mps=speed, max_accel_mps2=accel, distance_m=40.0)
