@@ -117,7 +117,8 @@ class ReferenceSample(NamedTuple):
 class CascadeParams(NamedTuple):
     """Derived constants of the cascade and its mixer (see :func:`cascade_params`).
 
-    Per-axis (x, y, z) constants are (3,) arrays, mixer rows (4,) arrays over the rotors.
+    Per-axis (x, y, z) constants are 3-tuples of floats, mixer rows 4-tuples over the rotors:
+    tuples, not arrays, so that compiled code reads them without reference counting.
 
     Attributes:
         kp_pos: Position gains [1/s]. kp_vel: Velocity gains [1/s].
@@ -139,19 +140,19 @@ class CascadeParams(NamedTuple):
         gyroscopic: Add omega x (I omega) to the torque command.
     """
 
-    kp_pos: np.ndarray
-    kp_vel: np.ndarray
-    ki_vel_dt: np.ndarray
-    vel_integral_limit: np.ndarray
-    max_rate: np.ndarray
-    kp_rate: np.ndarray
-    ki_rate_dt: np.ndarray
-    kd_rate_per_dt: np.ndarray
-    inertia: np.ndarray
-    mix_roll: np.ndarray
-    mix_pitch: np.ndarray
-    mix_collective: np.ndarray
-    mix_yaw: np.ndarray
+    kp_pos: tuple[float, float, float]
+    kp_vel: tuple[float, float, float]
+    ki_vel_dt: tuple[float, float, float]
+    vel_integral_limit: tuple[float, float, float]
+    max_rate: tuple[float, float, float]
+    kp_rate: tuple[float, float, float]
+    ki_rate_dt: tuple[float, float, float]
+    kd_rate_per_dt: tuple[float, float, float]
+    inertia: tuple[float, float, float]
+    mix_roll: tuple[float, float, float, float]
+    mix_pitch: tuple[float, float, float, float]
+    mix_collective: tuple[float, float, float, float]
+    mix_yaw: tuple[float, float, float, float]
     gravity: float
     mass: float
     drag_per_mass: float
@@ -242,10 +243,11 @@ def _check_count(n_drones: int) -> int:
     return int(n_drones)
 
 
-def _readonly(values: np.ndarray) -> np.ndarray:
-    array = np.ascontiguousarray(values, dtype=np.float64).copy()
-    array.setflags(write=False)
-    return array
+def _floats(values: np.ndarray | list[float], length: int) -> tuple[float, ...]:
+    array = np.asarray(values, dtype=np.float64)
+    if array.shape != (length,):
+        raise ValueError(f"expected {length} values, got shape {array.shape}")
+    return tuple(float(value) for value in array)
 
 
 def allocation_matrix(props: QuadrotorProperties) -> np.ndarray:
@@ -303,25 +305,25 @@ def cascade_params(
         )
     position, v, a, r = gains.position, gains.velocity, gains.attitude, gains.rate
     return CascadeParams(
-        kp_pos=_readonly([position.kp_per_s, position.kp_per_s, position.kp_z_per_s]),
-        kp_vel=_readonly([v.kp_xy_per_s, v.kp_xy_per_s, v.kp_z_per_s]),
-        ki_vel_dt=_readonly(np.array([v.ki_xy_per_s2, v.ki_xy_per_s2, v.ki_z_per_s2]) * dt),
-        vel_integral_limit=_readonly(
-            [v.integral_limit_xy_mps2, v.integral_limit_xy_mps2, v.integral_limit_z_mps2]
+        kp_pos=_floats([position.kp_per_s, position.kp_per_s, position.kp_z_per_s], 3),
+        kp_vel=_floats([v.kp_xy_per_s, v.kp_xy_per_s, v.kp_z_per_s], 3),
+        ki_vel_dt=_floats(np.array([v.ki_xy_per_s2, v.ki_xy_per_s2, v.ki_z_per_s2]) * dt, 3),
+        vel_integral_limit=_floats(
+            [v.integral_limit_xy_mps2, v.integral_limit_xy_mps2, v.integral_limit_z_mps2], 3
         ),
-        max_rate=_readonly(
-            [a.max_rate_roll_pitch_radps, a.max_rate_roll_pitch_radps, a.max_rate_yaw_radps]
+        max_rate=_floats(
+            [a.max_rate_roll_pitch_radps, a.max_rate_roll_pitch_radps, a.max_rate_yaw_radps], 3
         ),
-        kp_rate=_readonly([r.kp_roll_pitch_per_s, r.kp_roll_pitch_per_s, r.kp_yaw_per_s]),
-        ki_rate_dt=_readonly(
-            np.array([r.ki_roll_pitch_per_s2, r.ki_roll_pitch_per_s2, r.ki_yaw_per_s2]) * dt
+        kp_rate=_floats([r.kp_roll_pitch_per_s, r.kp_roll_pitch_per_s, r.kp_yaw_per_s], 3),
+        ki_rate_dt=_floats(
+            np.array([r.ki_roll_pitch_per_s2, r.ki_roll_pitch_per_s2, r.ki_yaw_per_s2]) * dt, 3
         ),
-        kd_rate_per_dt=_readonly(np.array([r.kd_roll_pitch, r.kd_roll_pitch, r.kd_yaw]) / dt),
-        inertia=_readonly(props.inertia_kgm2),
-        mix_roll=_readonly(inverse[:, 1]),
-        mix_pitch=_readonly(inverse[:, 2]),
-        mix_collective=_readonly(collective_dir),
-        mix_yaw=_readonly(inverse[:, 3]),
+        kd_rate_per_dt=_floats(np.array([r.kd_roll_pitch, r.kd_roll_pitch, r.kd_yaw]) / dt, 3),
+        inertia=_floats(props.inertia_kgm2, 3),
+        mix_roll=_floats(inverse[:, 1], 4),
+        mix_pitch=_floats(inverse[:, 2], 4),
+        mix_collective=_floats(collective_dir, 4),
+        mix_yaw=_floats(inverse[:, 3], 4),
         gravity=float(g),
         mass=float(mass),
         drag_per_mass=float(props.drag_coefficient_kgpm / mass),
@@ -434,7 +436,7 @@ def velocity_command(
 @_jit
 def acceleration_command(
     params: CascadeParams,
-    memory: CascadeMemory,
+    integral: np.ndarray,
     i: int,
     velocity: tuple,
     v_cmd: tuple,
@@ -443,13 +445,14 @@ def acceleration_command(
 ) -> tuple:
     """Velocity PI + feedforward with limits; updates drone ``i``'s velocity integral.
 
+    ``integral`` is :attr:`CascadeMemory.velocity_integral_mps2`.
+
     Returns:
         Limited acceleration command (3-tuple) [m/s^2].
     """
     kp = params.kp_vel
     err = (v_cmd[0] - velocity[0], v_cmd[1] - velocity[1], v_cmd[2] - velocity[2])
     drag = params.drag_per_mass * norm(ref_velocity)
-    integral = memory.velocity_integral_mps2
     ax = ref_acceleration[0] + drag * ref_velocity[0] + kp[0] * err[0] + integral[i, 0]
     ay = ref_acceleration[1] + drag * ref_velocity[1] + kp[1] * err[1] + integral[i, 1]
     az_free = ref_acceleration[2] + drag * ref_velocity[2] + kp[2] * err[2] + integral[i, 2]
@@ -566,15 +569,17 @@ def mix(params: CascadeParams, collective: float, torques: tuple, out: np.ndarra
 
 @_jit
 def _rate_pid_axis(
-    params: CascadeParams, memory: CascadeMemory, i: int, k: int, rate_err: float, omega: float
+    params: CascadeParams,
+    k: int,
+    rate_err: float,
+    omega: float,
+    previous_omega: float,
+    has_previous: float,
+    integral: float,
 ) -> float:
     """Angular acceleration command of body axis ``k`` [rad/s^2] (before the update)."""
-    omega_dot = (omega - memory.previous_omega_radps[i, k]) * memory.has_previous[i]
-    return (
-        params.kp_rate[k] * rate_err
-        + memory.rate_integral_radps2[i, k]
-        - params.kd_rate_per_dt[k] * omega_dot
-    )
+    omega_dot = (omega - previous_omega) * has_previous
+    return params.kp_rate[k] * rate_err + integral - params.kd_rate_per_dt[k] * omega_dot
 
 
 @_jit
@@ -604,7 +609,12 @@ def cascade_step(
     ref_position, ref_velocity, ref_acceleration, speed_limit = reference
     rows = quaternion_rows(quat[0], quat[1], quat[2], quat[3])
     v_cmd = velocity_command(params, position, ref_position, ref_velocity, speed_limit)
-    accel = acceleration_command(params, memory, i, velocity, v_cmd, ref_velocity, ref_acceleration)
+    rate_integral = memory.rate_integral_radps2
+    previous_omega = memory.previous_omega_radps
+    has_previous = memory.has_previous[i]
+    accel = acceleration_command(
+        params, memory.velocity_integral_mps2, i, velocity, v_cmd, ref_velocity, ref_acceleration
+    )
 
     # Thrust vector -> desired body z; collective on the current body z.
     mass = params.mass
@@ -619,36 +629,49 @@ def cascade_step(
     rate_err = (rate_cmd[0] - omega[0], rate_cmd[1] - omega[1], rate_cmd[2] - omega[2])
     inertia = params.inertia
     torques = (
-        inertia[0] * _rate_pid_axis(params, memory, i, 0, rate_err[0], omega[0]),
-        inertia[1] * _rate_pid_axis(params, memory, i, 1, rate_err[1], omega[1]),
-        inertia[2] * _rate_pid_axis(params, memory, i, 2, rate_err[2], omega[2]),
-    )
+        inertia[0] * _rate_pid_axis(
+            params, 0, rate_err[0], omega[0], previous_omega[i, 0], has_previous,
+            rate_integral[i, 0],
+        ),
+        inertia[1] * _rate_pid_axis(
+            params, 1, rate_err[1], omega[1], previous_omega[i, 1], has_previous,
+            rate_integral[i, 1],
+        ),
+        inertia[2] * _rate_pid_axis(
+            params, 2, rate_err[2], omega[2], previous_omega[i, 2], has_previous,
+            rate_integral[i, 2],
+        ),
+    )  # fmt: skip
     if params.gyroscopic:
         gyro = cross(omega, (inertia[0] * omega[0], inertia[1] * omega[1], inertia[2] * omega[2]))
         torques = (torques[0] + gyro[0], torques[1] + gyro[1], torques[2] + gyro[2])
     saturated = mix(params, collective, torques, out_thrust, i)
 
     limit = params.rate_integral_limit
-    integral = memory.rate_integral_radps2
     for k in range(3):
-        value = integral[i, k]
+        value = rate_integral[i, k]
         if not saturated:
             value += params.ki_rate_dt[k] * rate_err[k]
-        integral[i, k] = clip(value, -limit, limit)
-        memory.previous_omega_radps[i, k] = omega[k]
+        rate_integral[i, k] = clip(value, -limit, limit)
+        previous_omega[i, k] = omega[k]
     memory.has_previous[i] = 1.0
 
+    accel_cmd, torques_out, rate_out = (
+        diagnostics.accel_cmd_mps2,
+        diagnostics.torques_nm,
+        diagnostics.rate_cmd_radps,
+    )
     diagnostics.saturated[i] = saturated
     diagnostics.tilt_rad[i] = math.acos(clip(rows[2][2], -1.0, 1.0))
     diagnostics.collective_n[i] = collective
     for k in range(3):
-        diagnostics.accel_cmd_mps2[i, k] = accel[k]
-        diagnostics.torques_nm[i, k] = torques[k]
-        diagnostics.rate_cmd_radps[i, k] = rate_cmd[k]
+        accel_cmd[i, k] = accel[k]
+        torques_out[i, k] = torques[k]
+        rate_out[i, k] = rate_cmd[k]
 
 
 @_jit
-def _state_row(
+def state_row(
     position: np.ndarray, velocity: np.ndarray, quat: np.ndarray, omega: np.ndarray, i: int
 ) -> tuple:
     return (
@@ -679,22 +702,6 @@ def _check_arrays(
         raise ValueError("quat must have shape (N, 4)")
     if yaw_ref.shape[0] != n:
         raise ValueError("yaw_ref must have shape (N,)")
-    for triple in (
-        params.kp_pos,
-        params.kp_vel,
-        params.ki_vel_dt,
-        params.vel_integral_limit,
-        params.max_rate,
-        params.kp_rate,
-        params.ki_rate_dt,
-        params.kd_rate_per_dt,
-        params.inertia,
-    ):
-        if triple.shape[0] != 3:
-            raise ValueError("params per-axis arrays must have shape (3,)")
-    for row in (params.mix_roll, params.mix_pitch, params.mix_collective, params.mix_yaw):
-        if row.shape[0] != 4:
-            raise ValueError("params mixer rows must have shape (4,)")
     if (
         not_shape(memory.velocity_integral_mps2, n, 3)
         or not_shape(memory.rate_integral_radps2, n, 3)
@@ -765,7 +772,7 @@ def cascade_kernel(
             params,
             memory,
             i,
-            _state_row(position, velocity, quat, omega, i),
+            state_row(position, velocity, quat, omega, i),
             sample,
             yaw_ref[i],
             out_thrust,
@@ -774,13 +781,80 @@ def cascade_kernel(
 
 
 @_jit
-def _store_reference(out: ReferenceSample, i: int, reference: tuple) -> None:
+def store_reference(out: ReferenceSample, i: int, reference: tuple) -> None:
     position, velocity, acceleration, speed_limit = reference
     for k in range(3):
         out.position_m[i, k] = position[k]
         out.velocity_mps[i, k] = velocity[k]
         out.acceleration_mps2[i, k] = acceleration[k]
     out.speed_limit_mps[i] = speed_limit
+
+
+@_jit
+def check_governed_control(
+    governor: GovernorState,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    quat: np.ndarray,
+    omega: np.ndarray,
+    yaw_ref: np.ndarray,
+    params: CascadeParams,
+    memory: CascadeMemory,
+    out_reference: ReferenceSample,
+    out_thrust: np.ndarray,
+    diagnostics: CascadeDiagnostics,
+) -> int:
+    """Number of drones N after checking every shape :func:`governed_control_rows` indexes.
+
+    Raises:
+        ValueError: An array does not have N rows or its expected columns.
+    """
+    n = _check_arrays(
+        position, velocity, quat, omega, yaw_ref, params, memory, out_thrust, diagnostics
+    )
+    _check_reference(out_reference, n)
+    if not_shape(governor.position_m, n, 3):
+        raise ValueError("governor must have N rows")
+    return n
+
+
+@_jit
+def governed_control_rows(
+    governor: GovernorState,
+    t_s: float,
+    period_s: float,
+    lead_s: float,
+    through_speed_factor: float,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    quat: np.ndarray,
+    omega: np.ndarray,
+    yaw_ref: np.ndarray,
+    params: CascadeParams,
+    memory: CascadeMemory,
+    out_reference: ReferenceSample,
+    out_thrust: np.ndarray,
+    diagnostics: CascadeDiagnostics,
+) -> None:
+    """:func:`governed_control_kernel` without its shape checks.
+
+    For a caller that runs many control periods on the same arrays and has checked them
+    once with :func:`check_governed_control` (the fused slot loop): the checks cost about as
+    much as the control step itself.
+    """
+    for i in range(position.shape[0]):
+        reference = governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor)
+        store_reference(out_reference, i, reference)
+        cascade_step(
+            params,
+            memory,
+            i,
+            state_row(position, velocity, quat, omega, i),
+            reference,
+            yaw_ref[i],
+            out_thrust,
+            diagnostics,
+        )
 
 
 @_jit
@@ -808,25 +882,14 @@ def governed_control_kernel(
     ``lead_s`` [s]; the sample is written to ``out_reference``. Other arguments as in
     :func:`cascade_kernel`.
     """
-    n = _check_arrays(
-        position, velocity, quat, omega, yaw_ref, params, memory, out_thrust, diagnostics
-    )
-    _check_reference(out_reference, n)
-    if not_shape(governor.position_m, n, 3):
-        raise ValueError("governor must have N rows")
-    for i in range(n):
-        reference = governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor)
-        _store_reference(out_reference, i, reference)
-        cascade_step(
-            params,
-            memory,
-            i,
-            _state_row(position, velocity, quat, omega, i),
-            reference,
-            yaw_ref[i],
-            out_thrust,
-            diagnostics,
-        )
+    check_governed_control(
+        governor, position, velocity, quat, omega, yaw_ref, params, memory, out_reference,
+        out_thrust, diagnostics,
+    )  # fmt: skip
+    governed_control_rows(
+        governor, t_s, period_s, lead_s, through_speed_factor, position, velocity, quat,
+        omega, yaw_ref, params, memory, out_reference, out_thrust, diagnostics,
+    )  # fmt: skip
 
 
 # --- Python API ------------------------------------------------------------------------------

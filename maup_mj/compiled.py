@@ -5,18 +5,19 @@ cascaded PID + X mixer of :mod:`maup_mj.controllers.cascade`, numba functions th
 plain Python); this module strings those kernels, the rotor models and MuJoCo's ``mj_step``
 together with the loop over drones inside compiled code (docs/physics.md, "One slot loop").
 
-* the governor + cascade step is :func:`maup_mj.controllers.cascade.governed_control_kernel`,
+* the governor + cascade step is :func:`maup_mj.controllers.governor.governor_step` and
+  :func:`maup_mj.controllers.cascade.cascade_step` (the loop of
+  :func:`~maup_mj.controllers.cascade.governed_control_rows`),
   taking the :class:`~maup_mj.controllers.cascade.CascadeParams`,
   :class:`~maup_mj.controllers.cascade.CascadeMemory`,
   :class:`~maup_mj.controllers.cascade.ReferenceSample` and
   :class:`~maup_mj.controllers.cascade.CascadeDiagnostics` of a
-  :class:`~maup_mj.controllers.CascadedPIDController`, inlined into the fused loop.
+  :class:`~maup_mj.controllers.CascadedPIDController`.
 * the momentum rotor power comes from :func:`maup_mj.rotor_power.rotor_power_kernel` (its one
   implementation), inlined into the fused loop.
 * :func:`fused_slot_kernel`: a whole range of physics steps of one MuJoCo model (a slot, or
   the part of it up to the next observer time) in one call, MuJoCo's C ``mj_step`` included
-  (through :func:`mj_step_address`); it calls the kernels above (compiled a second time for
-  inlining). Its state is a few named tuples of per-drone arrays (:class:`DroneIndex`,
+  (through :func:`mj_step_address`); it calls the kernels above. Its state is a few named tuples of per-drone arrays (:class:`DroneIndex`,
   :class:`PeriodState`, :class:`SlotTotals`, :class:`MomentumPower`, :class:`BemtRotors`):
   numba resolves their fields at compile time, so there are no column offsets to keep.
 
@@ -45,13 +46,19 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from maup_mj.bemt import TableGrid, rotor_loads_from_table
+from maup_mj.controllers.cascade import (
+    cascade_step,
+    check_governed_control,
+    state_row,
+    store_reference,
+)
 from maup_mj.controllers.cascade import clip as _clip
 from maup_mj.controllers.cascade import cross as _cross
-from maup_mj.controllers.cascade import governed_control_kernel
 from maup_mj.controllers.cascade import not_shape as _not_shape
 from maup_mj.controllers.cascade import quaternion_rows as _quaternion_to_rows
 from maup_mj.controllers.cascade import rotate as _rotate
 from maup_mj.controllers.cascade import rotate_transposed as _rotate_transposed
+from maup_mj.controllers.governor import governor_step
 from maup_mj.motor import MotorConstants, motor_step
 from maup_mj.rotor_power import MomentumRotorConstants, rotor_power_kernel
 
@@ -322,25 +329,27 @@ def call_mj_step(function_address: int, model_address: int, data_address: int) -
     _call_mj_step(function_address, model_address, data_address)
 
 
-# The controller and rotor power kernels, compiled a second time for inlining into the fused
-# loop (the same Python functions, so the math has one source).
-_control_step_inlined = _jit_inline(governed_control_kernel.py_func)
+# The rotor power kernel, compiled a second time for inlining into the fused loop (the same
+# Python function, so the math has one source).
 _rotor_power_inlined = _jit_inline(rotor_power_kernel.py_func)
 
 
 @_jit_inline
 def _read_state(index: DroneIndex, qpos: np.ndarray, qvel: np.ndarray, held: PeriodState) -> int:
     """Copy every drone's qpos and qvel rows into ``held``; the first non-finite row or -1."""
+    # Arrays are taken out of the named tuples once (see _bemt_physics_step).
+    index_qpos, index_qvel = index.qpos, index.qvel
+    held_qpos, held_qvel = held.qpos, held.qvel
     first_bad = -1
-    for i in range(index.qpos.shape[0]):
+    for i in range(index_qpos.shape[0]):
         finite = True
         for c in range(7):
-            value = qpos[index.qpos[i, c]]
-            held.qpos[i, c] = value
+            value = qpos[index_qpos[i, c]]
+            held_qpos[i, c] = value
             finite = finite and math.isfinite(value)
         for c in range(6):
-            value = qvel[index.qvel[i, c]]
-            held.qvel[i, c] = value
+            value = qvel[index_qvel[i, c]]
+            held_qvel[i, c] = value
             finite = finite and math.isfinite(value)
         if not finite and first_bad < 0:
             first_bad = i
@@ -350,18 +359,22 @@ def _read_state(index: DroneIndex, qpos: np.ndarray, qvel: np.ndarray, held: Per
 @_jit_inline
 def _add_drag_work(held: PeriodState, totals: SlotTotals) -> None:
     """Drag loss += -F . displacement (the drag force was constant over the period) [J]."""
-    for i in range(held.qpos.shape[0]):
+    qpos, drag_n, previous_m, drag_j = held.qpos, held.drag_n, held.previous_m, totals.drag_j
+    for i in range(qpos.shape[0]):
         work = 0.0
         for c in range(3):
-            work += held.drag_n[i, c] * (held.qpos[i, c] - held.previous_m[i, c])
-        totals.drag_j[i] -= work
+            work += drag_n[i, c] * (qpos[i, c] - previous_m[i, c])
+        drag_j[i] -= work
 
 
 @_jit_inline
-def _wind_in_body(held: PeriodState, i: int, wind: np.ndarray) -> tuple:
-    """The world wind in drone ``i``'s body frame (MujocoBackend._wind_in_body) [m/s]."""
-    w = held.qpos[i, 3]
-    u = (-held.qpos[i, 4], -held.qpos[i, 5], -held.qpos[i, 6])
+def _wind_in_body(qpos: np.ndarray, i: int, wind: np.ndarray) -> tuple:
+    """The world wind in drone ``i``'s body frame (MujocoBackend._wind_in_body) [m/s].
+
+    ``qpos`` holds the drones' (x, y, z, qw, qx, qy, qz) rows (``PeriodState.qpos``).
+    """
+    w = qpos[i, 3]
+    u = (-qpos[i, 4], -qpos[i, 5], -qpos[i, 6])
     v = (wind[0], wind[1], wind[2])
     cross = _cross(u, v)
     twice = _cross(u, cross)
@@ -398,34 +411,37 @@ def _start_control_period(
     """
     qpos, qvel, ctrl, qfrc, _ = mj_arrays
     governor, params, memory, reference, thrust, diagnostics, yaw_ref = controller
-    n = index.qpos.shape[0]
     bad = _read_state(index, qpos, qvel, held)
     if bad >= 0:
         status[0] = bad
         return SLOT_NON_FINITE
     if step > 0:
         _add_drag_work(held, totals)
+    # Arrays are taken out of the named tuples once (see _bemt_physics_step).
+    held_qpos, held_qvel, previous_m = held.qpos, held.qvel, held.previous_m
+    n = held_qpos.shape[0]
     for i in range(n):
         for c in range(3):
-            held.previous_m[i, c] = held.qpos[i, c]
-    _control_step_inlined(
-        governor,
-        t_s,
-        period_s,
-        lead_s,
-        through_speed_factor,
-        held.qpos[:, 0:3],
-        held.qvel[:, 0:3],
-        held.qpos[:, 3:7],
-        held.qvel[:, 3:6],
-        yaw_ref,
-        params,
-        memory,
-        reference,
-        thrust,
-        diagnostics,
-    )
-    tilt = diagnostics.tilt_rad
+            previous_m[i, c] = held_qpos[i, c]
+    # The loop of governed_control_rows, written out: passing the control tuples through one
+    # more inlined call costs more than the loop (measured), and the shapes were checked once
+    # by _check_slot_arrays.
+    position, velocity = held_qpos[:, 0:3], held_qvel[:, 0:3]
+    quaternion, body_rate = held_qpos[:, 3:7], held_qvel[:, 3:6]
+    for i in range(n):
+        sample = governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor)
+        store_reference(reference, i, sample)
+        cascade_step(
+            params,
+            memory,
+            i,
+            state_row(position, velocity, quaternion, body_rate, i),
+            sample,
+            yaw_ref[i],
+            thrust,
+            diagnostics,
+        )
+    tilt, saturated = diagnostics.tilt_rad, diagnostics.saturated
     # np.argmax semantics: the first drone with the largest tilt.
     worst = 0
     for i in range(1, n):
@@ -435,43 +451,53 @@ def _start_control_period(
         status[0] = worst
         status[2] = tilt[worst]
         return SLOT_TILTED
+    index_force, index_ctrl = index.force, index.ctrl
+    drag_n, ref_velocity, in_flight, wind_body_mps = (
+        held.drag_n,
+        held.ref_velocity_mps,
+        held.in_flight,
+        held.wind_body_mps,
+    )
+    ref_position_m, ref_velocity_mps = reference.position_m, reference.velocity_mps
+    peak_tilt, max_tracking = totals.peak_tilt_rad, totals.max_tracking_m
+    speed_jump, saturated_periods = totals.speed_jump_mps, totals.saturated_periods
     has_wind = wind[0] != 0.0 or wind[1] != 0.0 or wind[2] != 0.0
     inverse_period = 1.0 / period_s
     for i in range(n):
         air = (
-            held.qvel[i, 0] - wind[0],
-            held.qvel[i, 1] - wind[1],
-            held.qvel[i, 2] - wind[2],
+            held_qvel[i, 0] - wind[0],
+            held_qvel[i, 1] - wind[1],
+            held_qvel[i, 2] - wind[2],
         )
         scale = -drag_c * math.sqrt(air[0] * air[0] + air[1] * air[1] + air[2] * air[2])
         for c in range(3):
-            held.drag_n[i, c] = air[c] * scale
-            qfrc[index.force[i, c]] = held.drag_n[i, c]
+            drag_n[i, c] = air[c] * scale
+            qfrc[index_force[i, c]] = drag_n[i, c]
         if actuators:
             for r in range(_N_ROTORS):
-                ctrl[index.ctrl[i, r]] = thrust[i, r]
-        totals.peak_tilt_rad[i] = max(totals.peak_tilt_rad[i], tilt[i])
+                ctrl[index_ctrl[i, r]] = thrust[i, r]
+        peak_tilt[i] = max(peak_tilt[i], tilt[i])
         error = 0.0
         jump = 0.0
         for c in range(3):
-            error += (held.qpos[i, c] - reference.position_m[i, c]) ** 2
-            v_ref = reference.velocity_mps[i, c]
-            jump += (v_ref - held.ref_velocity_mps[i, c]) ** 2
-            held.ref_velocity_mps[i, c] = v_ref
-        totals.max_tracking_m[i] = max(totals.max_tracking_m[i], math.sqrt(error))
+            error += (held_qpos[i, c] - ref_position_m[i, c]) ** 2
+            v_ref = ref_velocity_mps[i, c]
+            jump += (v_ref - ref_velocity[i, c]) ** 2
+            ref_velocity[i, c] = v_ref
+        max_tracking[i] = max(max_tracking[i], math.sqrt(error))
         if step == 0:
-            totals.speed_jump_mps[i] = math.sqrt(jump)
-        if diagnostics.saturated[i]:
-            totals.saturated_periods[i] += 1.0
+            speed_jump[i] = math.sqrt(jump)
+        if saturated[i]:
+            saturated_periods[i] += 1.0
         # Fraction of the period before the reference arrives (arrival_s is inf until then).
-        held.in_flight[i] = _clip((arrival_s[i] - t_s) * inverse_period, 0.0, 1.0)
+        in_flight[i] = _clip((arrival_s[i] - t_s) * inverse_period, 0.0, 1.0)
         if has_wind:
-            wind_body = _wind_in_body(held, i, wind)
+            wind_body = _wind_in_body(held_qpos, i, wind)
             for c in range(3):
-                held.wind_body_mps[i, c] = wind_body[c]
+                wind_body_mps[i, c] = wind_body[c]
         else:
             for c in range(3):
-                held.wind_body_mps[i, c] = 0.0
+                wind_body_mps[i, c] = 0.0
     return SLOT_OK
 
 
@@ -536,6 +562,7 @@ def _check_indices(index: np.ndarray, rows: int, size: int) -> None:
 def _check_slot_arrays(
     index: DroneIndex,
     mj_arrays: MjArrays,
+    controller: ControlRows,
     held: PeriodState,
     arrival_s: np.ndarray,
     totals: SlotTotals,
@@ -589,6 +616,13 @@ def _check_slot_arrays(
             raise ValueError("SlotTotals per-rotor fields must have shape (n, 4)")
     if status.shape[0] != 3:
         raise ValueError("status must have shape (3,)")
+    # The control rows are checked here, once per call, not at every control period.
+    governor, params, memory, reference, thrust, diagnostics, yaw_ref = controller
+    qpos_rows, qvel_rows = held.qpos, held.qvel
+    check_governed_control(
+        governor, qpos_rows[:, 0:3], qvel_rows[:, 0:3], qpos_rows[:, 3:7], qvel_rows[:, 3:6],
+        yaw_ref, params, memory, reference, thrust, diagnostics,
+    )  # fmt: skip
     if steps_per_control < 1 or steps_per_sample < 1 or steps_per_control % steps_per_sample:
         raise ValueError("steps_per_sample must divide steps_per_control (both >= 1)")
 
@@ -645,7 +679,7 @@ def fused_slot_kernel(
         index: The chunk's drones' MjData indices.
         mj_arrays: The chunk's MjData buffers.
         controller: The chunk's governor and cascade rows (see
-            :func:`maup_mj.controllers.cascade.governed_control_kernel`).
+            :func:`maup_mj.controllers.cascade.governed_control_rows`, checked once per call).
         power: The chunk's rows of the momentum rotor power buffers (warm-started from
             the induced velocity; used unless ``bemt``).
         rotor: The blade-element rotors on their motors (used when ``bemt``).
@@ -662,7 +696,15 @@ def fused_slot_kernel(
         SLOT_OK, or SLOT_NON_FINITE / SLOT_TILTED (the kernel stops at the failure).
     """
     _check_slot_arrays(
-        index, mj_arrays, held, arrival_s, totals, status, steps_per_control, steps_per_sample
+        index,
+        mj_arrays,
+        controller,
+        held,
+        arrival_s,
+        totals,
+        status,
+        steps_per_control,
+        steps_per_sample,
     )
     sensordata = mj_arrays.sensordata
     for s in range(step_begin, step_end):
@@ -717,20 +759,6 @@ def fused_slot_kernel(
 
 
 # --- Blade-element rotor on a motor (rotor_model="bemt") -------------------------------------
-
-
-@_jit_inline
-def _hub_air_velocity(held: PeriodState, i: int, rows: tuple, r_pos: tuple, wind_body: tuple):
-    """Air velocity seen by a rotor hub in the body frame: hub velocity minus wind [m/s]."""
-    v_world = (held.qvel[i, 0], held.qvel[i, 1], held.qvel[i, 2])
-    v_body = _rotate_transposed(rows, v_world)
-    omega = (held.qvel[i, 3], held.qvel[i, 4], held.qvel[i, 5])
-    spin = _cross(omega, r_pos)
-    return (
-        v_body[0] + spin[0] - wind_body[0],
-        v_body[1] + spin[1] - wind_body[1],
-        v_body[2] + spin[2] - wind_body[2],
-    )
 
 
 @_jit_inline
@@ -793,35 +821,53 @@ def _bemt_physics_step(
     ESC and the outer loops absorb the rest). ``read_state`` re-reads qpos and qvel (False
     right after a control period start, which has just read them).
     """
+    # Every array is taken out of its named tuple once, here: an array read from a tuple
+    # inside the loops costs a reference count increment and decrement per access.
     qpos, qvel, _, qfrc, _ = mj_arrays
     tables, grid, motor = rotor.tables, rotor.grid, rotor.motor
+    ct_table, cq_table, ch_table = tables
     positions, yaw_signs = rotor.positions_m, rotor.yaw_signs
     omega, omega_cmd = rotor.speed_radps, rotor.command_radps
+    electrical_j, shaft_j, electrical_w = rotor.electrical_j, rotor.shaft_j, rotor.electrical_w
+    held_qpos, held_qvel, drag_n, in_flight = held.qpos, held.qvel, held.drag_n, held.in_flight
+    index_qpos, index_qvel, index_force = index.qpos, index.qvel, index.force
+    axial_j, flight_j, peak_power_w = totals.axial, totals.flight, totals.peak_power_w
+    mu_z_min, mu_z_step = grid.mu_z_min, grid.mu_z_step
+    mu_x_min, mu_x_step = grid.mu_x_min, grid.mu_x_step
     radius = grid.radius
     rho = grid.air_density
+    inertia = motor.inertia
     floor_ct = 0.25 * grid.hover_ct * rho * math.pi * radius**4  # T / Omega^2 floor
-    for i in range(index.qpos.shape[0]):
+    for i in range(index_qpos.shape[0]):
         if read_state:
             for c in range(7):
-                held.qpos[i, c] = qpos[index.qpos[i, c]]
+                held_qpos[i, c] = qpos[index_qpos[i, c]]
             for c in range(6):
-                held.qvel[i, c] = qvel[index.qvel[i, c]]
+                held_qvel[i, c] = qvel[index_qvel[i, c]]
         rows = _quaternion_to_rows(
-            held.qpos[i, 3], held.qpos[i, 4], held.qpos[i, 5], held.qpos[i, 6]
+            held_qpos[i, 3], held_qpos[i, 4], held_qpos[i, 5], held_qpos[i, 6]
         )
         wind_body = _rotate_transposed(rows, (wind[0], wind[1], wind[2]))
+        # Hub air velocity (body frame): body velocity + omega x r_hub - wind.
+        v_body = _rotate_transposed(rows, (held_qvel[i, 0], held_qvel[i, 1], held_qvel[i, 2]))
+        body_rate = (held_qvel[i, 3], held_qvel[i, 4], held_qvel[i, 5])
         force = (0.0, 0.0, 0.0)
         torque = (0.0, 0.0, 0.0)
         power_in = 0.0
         power_shaft = 0.0
         for r in range(_N_ROTORS):
             r_pos = (positions[r, 0], positions[r, 1], positions[r, 2])
-            hub = _hub_air_velocity(held, i, rows, r_pos, wind_body)
+            spin = _cross(body_rate, r_pos)
+            hub = (
+                v_body[0] + spin[0] - wind_body[0],
+                v_body[1] + spin[1] - wind_body[1],
+                v_body[2] + spin[2] - wind_body[2],
+            )
             v_par = math.hypot(hub[0], hub[1])
             w = omega[i, r]
             thrust, q_aero, h_force = rotor_loads_from_table(
-                tables[0], tables[1], tables[2], grid.mu_z_min, grid.mu_z_step,
-                grid.mu_x_min, grid.mu_x_step, w, hub[2], v_par, rho, radius,
+                ct_table, cq_table, ch_table, mu_z_min, mu_z_step,
+                mu_x_min, mu_x_step, w, hub[2], v_par, rho, radius,
             )  # fmt: skip
             if command:
                 omega_cmd[i, r] = _speed_for_thrust(
@@ -830,7 +876,7 @@ def _bemt_physics_step(
             w_new, _, _, _, p_el = motor_step(w, omega_cmd[i, r], q_aero, dt_s, motor)
             # Reaction on the airframe: aerodynamic torque plus the torque that spun the
             # rotor up (J dOmega/dt), i.e. the motor's electromagnetic torque net of friction.
-            q_motor = q_aero + motor.inertia * (w_new - w) / dt_s
+            q_motor = q_aero + inertia * (w_new - w) / dt_s
             omega[i, r] = w_new
             if v_par > 1e-9:
                 hx, hy = -h_force * hub[0] / v_par, -h_force * hub[1] / v_par
@@ -846,13 +892,13 @@ def _bemt_physics_step(
             )
             power_in += p_el
             power_shaft += q_aero * w
-            totals.axial[i, r] += thrust * hub[2] * dt_s
+            axial_j[i, r] += thrust * hub[2] * dt_s
         force_world = _rotate(rows, force)
         for c in range(3):
-            qfrc[index.force[i, c]] = held.drag_n[i, c] + force_world[c]
-            qfrc[index.qvel[i, 3 + c]] = torque[c]
-        rotor.electrical_j[i] += power_in * dt_s
-        rotor.shaft_j[i] += power_shaft * dt_s
-        rotor.electrical_w[i] = power_in
-        totals.flight[i] += power_in * dt_s * held.in_flight[i]
-        totals.peak_power_w[i] = max(totals.peak_power_w[i], power_in)
+            qfrc[index_force[i, c]] = drag_n[i, c] + force_world[c]
+            qfrc[index_qvel[i, 3 + c]] = torque[c]
+        electrical_j[i] += power_in * dt_s
+        shaft_j[i] += power_shaft * dt_s
+        electrical_w[i] = power_in
+        flight_j[i] += power_in * dt_s * in_flight[i]
+        peak_power_w[i] = max(peak_power_w[i], power_in)
