@@ -9,17 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from maup_mj.reproduce import (
-    BUDGETS,
-    Budget,
-    add_reproduce_command,
-    curve_statistics,
-    episodes_to_stable,
-    get_budget,
-    physics_trainings,
-    selected_backends,
-    training_plan,
-)
+from maup_mj.reproduce.aggregate import curve_statistics, episodes_to_stable
+from maup_mj.reproduce.budgets import BUDGETS, Budget, get_budget, selected_backends
+from maup_mj.reproduce.cli import add_reproduce_command
+from maup_mj.reproduce.plan import physics_trainings, training_plan
 
 FIGURE_FILES = (
     "fig3_{b}.png",
