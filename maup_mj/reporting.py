@@ -7,7 +7,9 @@ the sweeps (``maup_mj.distributed``) and ``prune``. The rules, the same everywhe
   Markdown table; reading a CSV gives NaN for an empty or unparsable cell and for a
   missing column.
 - **Numbers.** CSV floats keep 6 significant digits (enough for every figure the reports
-  quote, small enough to diff); Markdown cells are formatted by the caller with :func:`fmt`.
+  quote, small enough to diff); a table that code reads back at full precision (a sweep's
+  ``results.csv``, the ladder's tables) asks for ``exact_floats`` (the shortest text that
+  reads back as the same float). Markdown cells are formatted by the caller with :func:`fmt`.
 - **Files.** Every file is written to a temporary name and renamed (``maup_mj.atomic``), so
   an interrupted report never leaves a half-written table or image.
 - **Figures.** Built on :class:`matplotlib.figure.Figure` directly, never through
@@ -49,17 +51,18 @@ def is_missing(value: Any) -> bool:
     return False
 
 
-def csv_cell(value: Any) -> Any:
+def csv_cell(value: Any, *, exact_floats: bool = False) -> Any:
     """One CSV cell: '' when missing, floats to 6 significant digits, lists and dicts as JSON.
 
-    Booleans, integers and strings are written as they are.
+    Booleans, integers and strings are written as they are; with ``exact_floats`` a float is
+    written as the shortest text that reads back as the same float.
     """
     if is_missing(value):
         return ""
     if isinstance(value, bool | np.bool_):
         return bool(value)
     if isinstance(value, float | np.floating):
-        return f"{float(value):.6g}"
+        return repr(float(value)) if exact_floats else f"{float(value):.6g}"
     if isinstance(value, int | np.integer):
         return int(value)
     if isinstance(value, str):
@@ -105,7 +108,13 @@ def csv_columns(rows: Iterable[Row]) -> list[str]:
     return columns
 
 
-def write_csv(path: str | Path, rows: Sequence[Row], columns: Sequence[str] | None = None) -> Path:
+def write_csv(
+    path: str | Path,
+    rows: Sequence[Row],
+    columns: Sequence[str] | None = None,
+    *,
+    exact_floats: bool = False,
+) -> Path:
     """Write ``rows`` to ``path`` atomically; a row without a column gets an empty cell.
 
     Args:
@@ -113,6 +122,8 @@ def write_csv(path: str | Path, rows: Sequence[Row], columns: Sequence[str] | No
         rows: One mapping per row.
         columns: Column order; default: every key of ``rows`` in first-seen order. An empty
             ``rows`` with no ``columns`` writes an empty file.
+        exact_floats: Write floats at full precision instead of 6 significant digits
+            (:func:`csv_cell`).
 
     Returns:
         ``path``.
@@ -122,7 +133,10 @@ def write_csv(path: str | Path, rows: Sequence[Row], columns: Sequence[str] | No
     header = list(columns) if columns is not None else csv_columns(rows)
     if not header:
         return atomic.write_text(path, "")
-    cells = [{name: csv_cell(row.get(name)) for name in header} for row in rows]
+    cells = [
+        {name: csv_cell(row.get(name), exact_floats=exact_floats) for name in header}
+        for row in rows
+    ]
     return atomic.write_csv(path, cells, header=header)
 
 

@@ -51,3 +51,11 @@ def test_figures_are_saved_atomically_as_png(tmp_path):
     )
     assert image.std() > 0  # something was drawn
     assert sorted(p.name for p in path.parent.iterdir()) == ["f.png"]
+
+
+def test_exact_floats_read_back_as_the_same_float(tmp_path):
+    value = 1.0 / 3.0
+    assert reporting.csv_cell(value) == "0.333333"
+    assert float(reporting.csv_cell(value, exact_floats=True)) == value
+    path = reporting.write_csv(tmp_path / "e.csv", [{"x": value, "y": math.nan}], exact_floats=True)
+    assert path.read_text().splitlines() == ["x,y", f"{value!r},"]
