@@ -23,6 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from maup_mj import atomic, reporting
+from maup_mj.reporting import fmt, markdown_table
+
 EVAL_SEED = 500_000
 """First start seed of the report's evaluations (training runs use small seeds and their own
 evaluation seeds seed + 1e6)."""
@@ -98,7 +101,6 @@ def run_report(
     With ``cache`` (a JSON file) every finished row is stored under a key of what it depends
     on (speed, policy file contents, episodes, waypoint mode, seed, physics and task source),
     so a re-run evaluates only new or changed policies."""
-    from maup_mj import atomic
     from maup_mj.params import MAUPConfig
 
     done = _load_cache(cache)
@@ -167,51 +169,45 @@ stays within this fraction of the final one."""
 
 def training_summary(runs: Path, speeds: list[float]) -> list[dict[str, Any]]:
     """Episodes to stable and wall time of every training run under ``runs`` (from its CSVs)."""
-    import csv
-
     summaries = []
     for speed in speeds:
         for folder in sorted((runs / f"v{speed:g}").glob("train-*")):
-            eval_csv, train_csv = folder / "eval.csv", folder / "train.csv"
-            if not (eval_csv.is_file() and train_csv.is_file()):
-                continue
-            with eval_csv.open() as handle:
-                evals = [row for row in csv.DictReader(handle)]
-            with train_csv.open() as handle:
-                trains = [row for row in csv.DictReader(handle)]
-            if not evals or not trains:
-                continue
-            energies = [float(row["energy_j"]) for row in evals]
-            final = energies[-1]
-            stable = int(evals[-1]["episode"])
-            for k in range(len(energies)):
-                if all(abs(e / final - 1.0) <= STABLE_TOLERANCE for e in energies[k:]):
-                    stable = int(evals[k]["episode"])
-                    break
-            summaries.append(
-                {
-                    "speed_mps": speed,
-                    "run": folder.name,
-                    "episodes": int(trains[-1]["episode"]),
-                    "episodes_to_stable": stable,
-                    "wall_s": float(trains[-1]["wall_s"]),
-                    "final_eval_energy_j": final,
-                }
-            )
+            summary = _run_summary(folder)
+            if summary is not None:
+                summaries.append({"speed_mps": speed, "run": folder.name, **summary})
     return summaries
 
 
+def _run_summary(folder: Path) -> dict[str, Any] | None:
+    """One training run's episodes, episodes to stable, wall time [s] and last evaluation
+    energy [J]; None without both CSVs or with an empty one."""
+    evals = reporting.read_csv_rows(folder / "eval.csv")
+    trains = reporting.read_csv_rows(folder / "train.csv")
+    if not evals or not trains:
+        return None
+    energies = [row["energy_j"] for row in evals]
+    return {
+        "episodes": int(trains[-1]["episode"]),
+        "episodes_to_stable": int(evals[_first_stable(energies)]["episode"]),
+        "wall_s": float(trains[-1]["wall_s"]),
+        "final_eval_energy_j": energies[-1],
+    }
+
+
+def _first_stable(energies: list[float]) -> int:
+    """Index of the first evaluation after which every energy stays within
+    :data:`STABLE_TOLERANCE` of the last one."""
+    final = energies[-1]
+    for k in range(len(energies)):
+        if all(abs(e / final - 1.0) <= STABLE_TOLERANCE for e in energies[k:]):
+            return k
+    return len(energies) - 1
+
+
 def _plot(rows: list[dict[str, Any]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    from maup_mj import atomic
-
     speeds = sorted({row["speed_mps"] for row in rows})
     labels = sorted({row["policy"] for row in rows}, key=lambda n: (n not in BASELINE_POLICIES, n))
-    fig, ax = plt.subplots(figsize=(max(8, 1.2 * len(labels) * len(speeds) / 2), 4.5))
+    fig, ax = reporting.new_figure(size_in=(max(8, 1.2 * len(labels) * len(speeds) / 2), 4.5))
     width = 0.8 / len(labels)
     for j, label in enumerate(labels):
         values, errors = [], []
@@ -226,9 +222,19 @@ def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     ax.set_ylim(0.9, None)
     ax.legend(fontsize=7, ncol=2)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    atomic.write_with(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
+    reporting.save_figure(fig, path)
+
+
+THROUGH_NOTE = (
+    "In `through` mode the stationary bound ignores the turns at the area",
+    "boundary (a policy cruising straight must turn there), so it is optimistic;",
+    "the `physics-oracle` row (the bound's cruise with billiard turns) is what a",
+    "policy can reach.",
+)
+RESULTS_HEADER = ("V m/s", "policy", "MuJoCo kJ", "95 % +- kJ", "/ physics bound", "left area",
+                  "kinematic / eq. 5 bound")  # fmt: skip
+TRAINING_HEADER = ("V m/s", "run", "episodes", "episodes to stable", "wall min",
+                   "last eval kJ (its own backend)")  # fmt: skip
 
 
 def _markdown(
@@ -248,29 +254,24 @@ def _markdown(
         "stationary policy measured on the same stack, so 1.0000 means the policy found the",
         "physics optimum, not that physics agrees with an outside model). Trained policies are",
         "also flown on the kinematic model (reverse transfer, ratio to eq. 5's bound).",
-        *(
-            [
-                "In `through` mode the stationary bound ignores the turns at the area",
-                "boundary (a policy cruising straight must turn there), so it is optimistic;",
-                "the `physics-oracle` row (the bound's cruise with billiard turns) is what a",
-                "policy can reach.",
-            ]
-            if waypoint_mode == "through"
-            else []
-        ),
+        *(THROUGH_NOTE if waypoint_mode == "through" else []),
         "",
-        "| V m/s | policy | MuJoCo kJ | 95 % +- kJ | / physics bound | left area | kinematic / eq. 5 bound |",
-        "|---|---|---|---|---|---|---|",
+        markdown_table(
+            RESULTS_HEADER,
+            (
+                [
+                    f"{row['speed_mps']:g}",
+                    row["policy"],
+                    fmt(row["mujoco_energy_j"] / 1e3, 2, thousands=False),
+                    fmt(row["mujoco_ci95_j"] / 1e3, 2, thousands=False),
+                    fmt(row["physics_ratio"], 4, thousands=False),
+                    row["mujoco_out_of_area"],
+                    fmt(row.get("kinematic_ratio"), 4, thousands=False),
+                ]
+                for row in rows
+            ),
+        ),
     ]
-    for row in rows:
-        kinematic = row.get("kinematic_ratio")
-        lines.append(
-            f"| {row['speed_mps']:g} | {row['policy']} | {row['mujoco_energy_j'] / 1e3:.2f} | "
-            f"{row['mujoco_ci95_j'] / 1e3:.2f} | {row['physics_ratio']:.4f} | "
-            f"{row['mujoco_out_of_area']} | "
-            + ("-" if kinematic is None else f"{kinematic:.4f}")
-            + " |"
-        )
     if runs:
         lines += [
             "",
@@ -278,15 +279,21 @@ def _markdown(
             f"evaluation stays within {100 * STABLE_TOLERANCE:g} % of the last one; wall time",
             "on this 2-core machine, shared with the other runs):",
             "",
-            "| V m/s | run | episodes | episodes to stable | wall min | last eval kJ (its own backend) |",
-            "|---|---|---|---|---|---|",
+            markdown_table(
+                TRAINING_HEADER,
+                (
+                    [
+                        f"{run['speed_mps']:g}",
+                        run["run"],
+                        run["episodes"],
+                        run["episodes_to_stable"],
+                        fmt(run["wall_s"] / 60, 1, thousands=False),
+                        fmt(run["final_eval_energy_j"] / 1e3, 2, thousands=False),
+                    ]
+                    for run in runs
+                ),
+            ),
         ]
-        for run in runs:
-            lines.append(
-                f"| {run['speed_mps']:g} | {run['run']} | {run['episodes']} | "
-                f"{run['episodes_to_stable']} | {run['wall_s'] / 60:.1f} | "
-                f"{run['final_eval_energy_j'] / 1e3:.2f} |"
-            )
     lines += ["", "![ratio to the physics bound](results.png)", ""]
     return "\n".join(lines)
 
@@ -300,12 +307,10 @@ def write_report(
     waypoint_mode: str = "stop",
 ) -> None:
     """``results.csv``, ``training.csv``, ``results.png`` and ``README.md`` in ``out``."""
-    from maup_mj import atomic
-
     folder = atomic.ensure_folder(out, option="--out")
-    atomic.write_csv(folder / "results.csv", rows, header=list(FIELDS))
+    reporting.write_csv(folder / "results.csv", rows, FIELDS)
     if runs:
-        atomic.write_csv(folder / "training.csv", runs, header=list(runs[0]))
+        reporting.write_csv(folder / "training.csv", runs)
     _plot(rows, folder / "results.png")
     atomic.write_text(
         folder / "README.md", _markdown(rows, command, episodes, runs or [], waypoint_mode)

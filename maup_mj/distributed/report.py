@@ -10,7 +10,6 @@ one line per setting with the seeds averaged, as in the paper's Figs. 3-8.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import re
@@ -20,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from maup_mj import atomic
+from maup_mj import reporting
 from maup_mj.distributed.trial import TrialResult
 
 METRIC_COLUMNS = (
@@ -54,8 +53,6 @@ def write_results_csv(
     prefix ``result_`` (e.g. ``result_episodes``, the evaluation's episodes, next to the
     training option ``episodes``; ``result_seed``, the evaluation's seed).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     options = [name for name in options if name != "seed"]
     if any("seed" in r.options for r in results):
         options.append("seed")
@@ -82,35 +79,31 @@ def write_results_csv(
         *RESOURCE_COLUMNS,
         "error",
     ]
-    with atomic.atomic_open(path, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(header)
-        for r in results:
-            error = (r.error or "").strip().splitlines()
-            writer.writerow(
-                [
-                    r.trial_id,
-                    r.kind,
-                    r.status,
-                    r.cached,
-                    r.attempts,
-                    *(_cell(r.options.get(name)) for name in options),
-                    *(_cell(r.metrics.get(name)) for name, _ in metric_columns),
-                    *(_cell(r.resources.get(name)) for name in RESOURCE_COLUMNS),
-                    error[-1] if error else "",
-                ]
-            )
-    return path
+    rows = [_result_row(r, options, metric_columns) for r in results]
+    return reporting.write_csv(path, rows, header, exact_floats=True)
+
+
+def _result_row(
+    result: TrialResult, options: Sequence[str], metric_columns: Sequence[tuple[str, str]]
+) -> dict[str, Any]:
+    """One row of results.csv: the trial, its options, metrics and resources, the error's
+    last line."""
+    error = (result.error or "").strip().splitlines()
+    return {
+        "trial_id": result.trial_id,
+        "kind": result.kind,
+        "status": result.status,
+        "cached": result.cached,
+        "attempts": result.attempts,
+        **{name: result.options.get(name) for name in options},
+        **{column: result.metrics.get(name) for name, column in metric_columns},
+        **{name: result.resources.get(name) for name in RESOURCE_COLUMNS},
+        "error": error[-1] if error else "",
+    }
 
 
 def _is_scalar(value: Any) -> bool:
     return value is None or isinstance(value, bool | int | float | str)
-
-
-def _cell(value: Any) -> Any:
-    if value is None:
-        return ""
-    return value if _is_scalar(value) else json.dumps(value)
 
 
 # --------------------------------------------------------------------- plots
@@ -172,7 +165,7 @@ def _plot_against(
     if not series:
         return None
     keys = list(series)[:MAX_SERIES]
-    figure, axes = _figure()
+    figure, axes = reporting.new_figure()
     marked = False
     for key, label in zip(keys, _labels(keys, others), strict=True):
         xs = sorted(series[key])
@@ -198,7 +191,7 @@ def _plot_against(
     axes.set_ylabel("energy / lower bound (mean ± std over seeds)")
     axes.set_title(f"energy ratio against {name}")
     axes.legend(fontsize="small")
-    return _save(figure, folder / f"ratio_vs_{_slug(name)}.png")
+    return reporting.save_figure(figure, folder / f"ratio_vs_{_slug(name)}.png")
 
 
 def _spans_decades(series: dict[tuple[str, ...], dict[float, list[float]]]) -> bool:
@@ -212,15 +205,15 @@ def _plot_convergence(
     """In-training evaluation ratio and training return against episodes, seeds averaged."""
     groups: dict[tuple[str, ...], list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {}
     for r in results:
-        evaluation = _read_csv_columns(Path(r.folder) / "eval.csv", ("episode", "ratio"))
-        training = _read_csv_columns(Path(r.folder) / "train.csv", ("episode", "return"))
+        evaluation = reporting.read_csv_columns(Path(r.folder) / "eval.csv", ("episode", "ratio"))
+        training = reporting.read_csv_columns(Path(r.folder) / "train.csv", ("episode", "return"))
         if evaluation is None or training is None:
             continue
         groups.setdefault(_group_key(r, settings), []).append((*evaluation, *training))
     if not groups or max(len(runs[0][0]) for runs in groups.values()) < 2:
         return None
     keys = list(groups)[:MAX_SERIES]
-    figure, (top, bottom) = _figure(rows=2)
+    figure, (top, bottom) = reporting.new_figure(rows=2)
     for key, label in zip(keys, _labels(keys, settings), strict=True):
         runs = groups[key]
         length = min(len(run[0]) for run in runs)
@@ -235,17 +228,7 @@ def _plot_convergence(
     top.legend(fontsize="small")
     bottom.set_xlabel("training episodes (per world)")
     bottom.set_ylabel("training return (moving average)")
-    return _save(figure, folder / "convergence.png")
-
-
-def _read_csv_columns(path: Path, names: tuple[str, str]) -> tuple[np.ndarray, np.ndarray] | None:
-    if not path.is_file():
-        return None
-    with path.open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    if not rows or any(name not in rows[0] for name in names):
-        return None
-    return tuple(np.array([float(row[name]) for row in rows]) for name in names)  # type: ignore[return-value]
+    return reporting.save_figure(figure, folder / "convergence.png")
 
 
 def _moving_average(values: np.ndarray, window: int) -> np.ndarray:
@@ -254,19 +237,6 @@ def _moving_average(values: np.ndarray, window: int) -> np.ndarray:
     counts = np.minimum(np.arange(1, len(values) + 1), window)
     ends = np.arange(1, len(values) + 1)
     return (cumulative[ends] - cumulative[ends - counts]) / counts
-
-
-def _figure(rows: int = 1) -> tuple[Any, Any]:
-    from matplotlib.figure import Figure
-
-    figure = Figure(figsize=(6.4, 4.2 * rows), layout="constrained")
-    axes = figure.subplots(rows, 1)
-    return figure, axes
-
-
-def _save(figure: Any, path: Path) -> Path:
-    atomic.write_with(path, lambda temporary: figure.savefig(temporary, dpi=120))
-    return path
 
 
 def _slug(name: str) -> str:
