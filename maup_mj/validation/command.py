@@ -87,6 +87,7 @@ def run_validate_energy(args: argparse.Namespace) -> int:
     from maup_mj.surrogate import calibration_path
     from maup_mj.validation import ladder as ladder_module
     from maup_mj.validation.experiments import ValidationSettings
+    from maup_mj.validation.ladder_report import write_ladder_report
     from maup_mj.validation.pipeline import run_validation
 
     ladder_settings = (
@@ -109,7 +110,7 @@ def run_validate_energy(args: argparse.Namespace) -> int:
 
         ladder = ladder_module.run_ladder(ladder_settings)
         if args.out != DEFAULT_OUT:
-            ladder_module.write_ladder_report(ladder, args.out, _ladder_command(args))
+            write_ladder_report(ladder, args.out, _ladder_command(args))
         print_json(ladder["summary"])
         return 0
     if args.quick:
@@ -142,7 +143,7 @@ def run_validate_energy(args: argparse.Namespace) -> int:
         command=command,
     )
     ladder = ladder_module.run_ladder(ladder_settings)
-    ladder_module.write_ladder_report(ladder, args.out, _ladder_command(args))
+    write_ladder_report(ladder, args.out, _ladder_command(args))
     print(f"energy validation written to {args.out / 'README.md'} ({outcome.wall_s:.1f} s)")
     print(f"energy-validation ladder written to {args.out / 'LADDER.md'}")
     if outcome.calibration_file is not None:
