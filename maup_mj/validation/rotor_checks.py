@@ -16,6 +16,7 @@ dynbem is optional and imported lazily inside :func:`dynbem_check`.
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,58 +114,78 @@ def measured_coefficient_check(
     in_range = (measured.rpm >= rpm_ratio_range[0] * hover_rpm) & (
         measured.rpm <= rpm_ratio_range[1] * hover_rpm
     )
-    sweep = ~static
+    lo, hi = (round(f * hover_rpm) for f in rpm_ratio_range)
+    masks = {"vehicle": static & in_range, "static": static, "sweep": ~static}
+    checks = _measured_checks(err_ct, err_cp, masks, (lo, hi))
+    return checks, _measured_points(measured, ct_model, cp_model, err_ct, err_cp)
+
+
+def _measured_checks(
+    err_ct: np.ndarray, err_cp: np.ndarray, masks: dict[str, np.ndarray], rpm_range: tuple[int, int]
+) -> list[dict[str, Any]]:
+    """The six checks against the measured data: CT and CP, static over the vehicle's
+    ``rpm_range`` [rev/min], static over all speeds and the J sweeps (``masks`` picks each)."""
 
     def _max(err: np.ndarray, mask: np.ndarray) -> float:
         return float(np.max(np.abs(err[mask])))
 
     source = MEASURED_SOURCE
-    lo, hi = (round(f * hover_rpm) for f in rpm_ratio_range)
-    checks = [
+    lo, hi = rpm_range
+    return [
         _check(
             f"APC 16x8E static CT, {lo}-{hi} rpm (vehicle range)",
             source,
             "CT = T/(rho n^2 D^4), relative error",
-            _max(err_ct, static & in_range),
+            _max(err_ct, masks["vehicle"]),
             MEASURED_TOLERANCE_PCT,
         ),
         _check(
             f"APC 16x8E static CP, {lo}-{hi} rpm (vehicle range)",
             source,
             "CP = P/(rho n^3 D^5), relative error",
-            _max(err_cp, static & in_range),
+            _max(err_cp, masks["vehicle"]),
             MEASURED_TOLERANCE_PCT,
         ),
         _check(
             "APC 16x8E static CT, all measured speeds 980-6953 rpm",
             source,
             "CT, relative error",
-            _max(err_ct, static),
+            _max(err_ct, masks["static"]),
             MEASURED_TOLERANCE_PCT,
         ),
         _check(
             "APC 16x8E static CP, all measured speeds 980-6953 rpm",
             source,
             "CP, relative error",
-            _max(err_cp, static),
+            _max(err_cp, masks["static"]),
             MEASURED_TOLERANCE_PCT,
         ),
         _check(
             "APC 16x8E CT vs J (0.10-0.62) at about 5000 rpm",
             source,
             "CT error in % of the static CT at the same rpm",
-            _max(err_ct, sweep),
+            _max(err_ct, masks["sweep"]),
             MEASURED_TOLERANCE_PCT,
         ),
         _check(
             "APC 16x8E CP vs J (0.10-0.62) at about 5000 rpm",
             source,
             "CP error in % of the static CP at the same rpm",
-            _max(err_cp, sweep),
+            _max(err_cp, masks["sweep"]),
             MEASURED_TOLERANCE_PCT,
         ),
     ]
-    points = [
+
+
+def _measured_points(
+    measured: MeasuredPoints,
+    ct_model: np.ndarray,
+    cp_model: np.ndarray,
+    err_ct: np.ndarray,
+    err_cp: np.ndarray,
+) -> list[dict[str, Any]]:
+    """One dict per measured point: measured and modelled CT and CP and their errors [%]."""
+    return [
         {
             "test": str(measured.test[i]),
             "rpm": float(measured.rpm[i]),
@@ -178,7 +199,6 @@ def measured_coefficient_check(
         }
         for i in range(measured.rpm.size)
     ]
-    return checks, points
 
 
 def _static_interpolator(measured: MeasuredPoints):
@@ -220,6 +240,15 @@ DYNBEM_REYNOLDS = 6.0e4
 # speed below v_h is treated as the vortex-ring band; v_h is the hover induced velocity of the
 # rotor's static thrust at the point's rotor speed.
 VRS_DESCENT_RATIO = 2.1
+DYNBEM_SWEEP = (
+    ("axial", (0.5, 0.75, 1.0, 1.25, 1.6), (0.0,), (0.0,)),
+    ("axial", (0.75, 1.0, 1.6), (2.0, 4.0, 6.0, 8.0, 10.0, 12.0), (0.0,)),
+    ("axial", (0.75, 1.0, 1.6), (-12.0, -11.0, -10.0, -9.0), (0.0,)),
+    ("vortex ring", (1.0,), (-1.0, -2.0, -3.0, -4.0, -5.0, -6.0, -7.0, -8.0), (0.0, 1.0, 2.0)),
+    ("edgewise", (1.0, 1.3), (-3.0, 0.0, 3.0), (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0)),
+)
+"""The dynbem sweep: (regime, rotor speed / hover speed, V_perp [m/s], V_par [m/s]) grids,
+each flown as the product of its three axes (V_perp > 0 flows down through the disc)."""
 
 
 @dataclass(frozen=True)
@@ -289,35 +318,21 @@ def _dynbem_loads(
 
 
 def dynbem_operating_points(hover_omega_radps: float) -> list[dict[str, Any]]:
-    """The sweep: rotor speed, climb, windmill descent, vortex-ring band, edgewise flight."""
-    points: list[dict[str, Any]] = []
+    """The sweep: rotor speed, climb, windmill descent, vortex-ring band, edgewise flight.
 
-    def add(regime: str, ratio: float, v_perp: float, v_par: float) -> None:
-        points.append(
-            {
-                "regime": regime,
-                "omega_radps": ratio * hover_omega_radps,
-                "v_perp_mps": v_perp,
-                "v_par_mps": v_par,
-            }
-        )
-
-    for ratio in (0.5, 0.75, 1.0, 1.25, 1.6):
-        add("axial", ratio, 0.0, 0.0)
-    for ratio in (0.75, 1.0, 1.6):
-        for v in (2.0, 4.0, 6.0, 8.0, 10.0, 12.0):
-            add("axial", ratio, v, 0.0)
-    for ratio in (0.75, 1.0, 1.6):
-        for v in (-12.0, -11.0, -10.0, -9.0):
-            add("axial", ratio, v, 0.0)
-    for v in (-1.0, -2.0, -3.0, -4.0, -5.0, -6.0, -7.0, -8.0):
-        for v_par in (0.0, 1.0, 2.0):
-            add("vortex ring", 1.0, v, v_par)
-    for ratio in (1.0, 1.3):
-        for v_perp in (-3.0, 0.0, 3.0):
-            for v_par in (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0):
-                add("edgewise", ratio, v_perp, v_par)
-    return points
+    Each point has its regime, rotor speed [rad/s] and the inflow through the disc and along
+    it [m/s], in the order of :data:`DYNBEM_SWEEP`.
+    """
+    return [
+        {
+            "regime": regime,
+            "omega_radps": ratio * hover_omega_radps,
+            "v_perp_mps": v_perp,
+            "v_par_mps": v_par,
+        }
+        for regime, ratios, perps, pars in DYNBEM_SWEEP
+        for ratio, v_perp, v_par in itertools.product(ratios, perps, pars)
+    ]
 
 
 def dynbem_check(
@@ -355,28 +370,55 @@ def dynbem_check(
     ops = dynbem_operating_points(hover.omega_radps)
     v_h_hover = math.sqrt(hover.thrust_n / (2.0 * rho * frozen.geometry.disc_area_m2))
     for op in ops:
-        v_h = v_h_hover * op["omega_radps"] / hover.omega_radps
-        in_band = -VRS_DESCENT_RATIO * v_h < op["v_perp_mps"] < 0.0 and op["v_par_mps"] < v_h
-        op["regime"] = "vortex ring" if in_band else op["regime"]
-        if op["regime"] == "vortex ring" and not in_band:
-            op["regime"] = "axial" if op["v_par_mps"] == 0.0 else "edgewise"
+        op["regime"] = _regime(op, v_h_hover * op["omega_radps"] / hover.omega_radps)
     omega = np.array([op["omega_radps"] for op in ops])
     v_perp = np.array([op["v_perp_mps"] for op in ops])
     v_par = np.array([op["v_par_mps"] for op in ops])
-    with_loss = bemt.solve_bemt(frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth)
-    swirl_matched = bemt.solve_bemt(
-        frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth, swirl_sign=1.0
-    )
-    no_loss = bemt.solve_bemt(
-        frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth, tip_loss=False
-    )
-    hover_ref: dict[tuple[str, float], tuple[float, float]] = {}
+    solve = {
+        "with_loss": bemt.solve_bemt(frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth),
+        "swirl_matched": bemt.solve_bemt(
+            frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth, swirl_sign=1.0
+        ),
+        "no_loss": bemt.solve_bemt(
+            frozen, omega, v_perp, v_par, rho, n_azimuth=n_azimuth, tip_loss=False
+        ),
+    }
+    points = _paired_points(ops, models, solve, rho)
+    return _dynbem_summary(points), points
+
+
+def _regime(op: dict[str, Any], v_h_mps: float) -> str:
+    """The regime of an operating point: inside the vortex-ring band (descent slower than
+    :data:`VRS_DESCENT_RATIO` times the hover induced velocity ``v_h_mps``, edgewise speed
+    below it) or its sweep's regime (axial or edgewise outside the band)."""
+    in_band = -VRS_DESCENT_RATIO * v_h_mps < op["v_perp_mps"] < 0.0 and op["v_par_mps"] < v_h_mps
+    if in_band:
+        return "vortex ring"
+    if op["regime"] == "vortex ring":
+        return "axial" if op["v_par_mps"] == 0.0 else "edgewise"
+    return op["regime"]
+
+
+def _paired_points(
+    ops: list[dict[str, Any]], models: _DynbemModels, solve: dict[str, Any], rho: float
+) -> list[dict[str, Any]]:
+    """Every operating point under each of its pairings of this BEMT with a dynbem model.
+
+    Args:
+        ops: Operating points of :func:`dynbem_operating_points` (regimes classified).
+        models: The dynbem models.
+        solve: This BEMT's loads at ``ops``: ``with_loss``, ``swirl_matched``, ``no_loss``.
+        rho: Air density [kg/m^3].
+    """
+    hover_ref: dict[tuple[bool, float], tuple[float, float]] = {}
     points: list[dict[str, Any]] = []
     for i, op in enumerate(ops):
-        pairings = [("pitt_peters", models.pitt_peters, no_loss, True)]
+        pairings = [("pitt_peters", models.pitt_peters, solve["no_loss"], True)]
         if op["regime"] == "axial":
-            pairings.append(("quasi_static", models.quasi_static, with_loss, False))
-            pairings.append(("quasi_static_swirl", models.quasi_static, swirl_matched, False))
+            pairings.append(("quasi_static", models.quasi_static, solve["with_loss"], False))
+            pairings.append(
+                ("quasi_static_swirl", models.quasi_static, solve["swirl_matched"], False)
+            )
         for label, model, mine, relax in pairings:
             key = (model is models.pitt_peters, round(op["omega_radps"], 6))
             if key not in hover_ref:
@@ -402,7 +444,7 @@ def dynbem_check(
                     "torque_error_pct": 100.0 * (q_m - q_d) / q_h,
                 }
             )
-    return _dynbem_summary(points), points
+    return points
 
 
 def _dynbem_summary(points: list[dict[str, Any]]) -> list[dict[str, Any]]:
