@@ -18,14 +18,11 @@ from maup_mj.mujoco_backend import MujocoBackend
 from maup_mj.params import MAUPConfig
 from maup_mj.surrogate import calibration_path, read_calibrations
 from maup_mj.validation import add_validate_energy_command
-from maup_mj.validation.experiments import (
-    ValidationSettings,
-    fly_hop_slots,
-    run_sensitivity,
-)
+from maup_mj.validation.checks import pipeline_checks
 from maup_mj.validation.flight import FlightTrace, TraceRecorder
+from maup_mj.validation.hops import fly_hop_slots, run_sensitivity
 from maup_mj.validation.ladder import START_XY_M, flight_backend, fly_offsets, level_flight_offsets
-from maup_mj.validation.pipeline import pipeline_checks
+from maup_mj.validation.settings import ValidationSettings
 
 ONE_UAV = MAUPConfig().with_scenario(n_uavs=1)
 

@@ -86,9 +86,9 @@ def run_validate_energy(args: argparse.Namespace) -> int:
     """Handler of ``maup-mj validate-energy``: 0 if the pipeline checks pass, 1 otherwise."""
     from maup_mj.surrogate import calibration_path
     from maup_mj.validation import ladder as ladder_module
-    from maup_mj.validation.experiments import ValidationSettings
     from maup_mj.validation.ladder_report import write_ladder_report
     from maup_mj.validation.pipeline import run_validation
+    from maup_mj.validation.settings import ValidationSettings
 
     ladder_settings = (
         ladder_module.LadderSettings.quick() if args.quick else ladder_module.LadderSettings()
