@@ -3,80 +3,64 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+import typing
+from collections.abc import Callable, Mapping
 from typing import Any
 
-from maup_mj.options import SCENARIO_OPTIONS, ScenarioOptions
-from maup_mj.params import POWER_SET_NAMES, MAUPConfig, ScenarioParams
-
-_DEFAULTS = ScenarioParams()
+from maup_mj.options import ScenarioOptions, option_info
+from maup_mj.params import MAUPConfig
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, slots: int | None = None) -> None:
-    """Add the scenario options (--uavs, --speed, --slots, ...) to ``parser``."""
+    """Add the scenario options (--uavs, --speed, --slots, ...) to ``parser``, one flag per
+    field of :class:`~maup_mj.options.ScenarioOptions` (``slots`` replaces the default T)."""
     group = parser.add_argument_group("scenario")
-    group.add_argument(
-        "--uavs", type=int, default=_DEFAULTS.n_uavs, help="number of UAVs M (default %(default)s)"
-    )
-    group.add_argument(
-        "--speed",
-        type=float,
-        default=_DEFAULTS.speed_mps,
-        help="flight speed V in m/s (default %(default)s)",
-    )
-    group.add_argument(
-        "--slots",
-        type=int,
-        default=slots or _DEFAULTS.n_slots,
-        help="slots per episode T (default %(default)s)",
-    )
-    group.add_argument(
-        "--slot-seconds",
-        type=float,
-        default=_DEFAULTS.slot_s,
-        help="slot duration tau in s (default %(default)s)",
-    )
-    group.add_argument(
-        "--area",
-        type=float,
-        default=_DEFAULTS.area_side_m,
-        help="side S of the square area in m (default %(default)s)",
-    )
-    group.add_argument(
-        "--max-distance",
-        type=float,
-        default=_DEFAULTS.max_distance_m,
-        help="maximum distance per slot d_max in m (default %(default)s)",
-    )
-    group.add_argument(
-        "--altitude",
-        type=float,
-        default=_DEFAULTS.altitude_m,
-        help="flight altitude H in m (default %(default)s)",
-    )
-    group.add_argument(
-        "--boundary",
-        choices=["terminate", "hover"],
-        default=None,
-        help="leaving the area: 'terminate' (penalty P1, the UAV's episode ends; paper's training rule) or "
-        "'hover' (the move is replaced by hovering; paper's Random rule). Default: hover for the random "
-        "policy, terminate otherwise",
-    )
-    group.add_argument(
-        "--params",
-        choices=list(POWER_SET_NAMES),
-        default="paper",
-        help="power parameter set of eq. 4: 'paper' (Table I, P0 = 158.76 W), 'zeng' (P0 = "
-        "79.86 W) or 'fitted' (eq. 4 fitted to the bemt vehicle's level flights by "
-        "`maup-mj validate-energy --fit-params`)",
-    )
+    add_option_arguments(group, ScenarioOptions, defaults={"slots": slots} if slots else {})
+
+
+def add_option_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    options_class: type,
+    *,
+    defaults: Mapping[str, Any] | None = None,
+) -> None:
+    """Add ``--field-name`` for every field of ``options_class`` that has an
+    :class:`~maup_mj.options.OptionInfo`: its help, its choices (or else its type: int or
+    float; str takes the text as given) and its default (unless ``defaults`` names another).
+
+    Raises:
+        TypeError: for a field of another type without choices.
+    """
+    hints = typing.get_type_hints(options_class)
+    defaults = defaults or {}
+    for item in dataclasses.fields(options_class):
+        info = option_info(item)
+        if info is None:
+            continue
+        flag = "--" + item.name.replace("_", "-")
+        default = defaults.get(item.name, item.default)
+        if info.choices is not None:
+            parser.add_argument(flag, choices=list(info.choices), default=default, help=info.help)
+        else:
+            convert = _argument_type(hints[item.name], f"{options_class.__name__}.{item.name}")
+            parser.add_argument(flag, type=convert, default=default, help=info.help)
+
+
+def _argument_type(annotation: Any, name: str) -> Callable[[str], Any] | None:
+    """argparse ``type`` of a field annotated ``annotation`` (None: the text as given)."""
+    if annotation in (int, float):
+        return annotation
+    if annotation is str:
+        return None
+    raise TypeError(f"option field {name} has unsupported type {annotation!r}")
 
 
 def config_from_args(args: argparse.Namespace, *, policy: str | None = None) -> MAUPConfig:
     """Build a validated :class:`MAUPConfig` from the scenario options of a command line."""
-    options = ScenarioOptions(**{name: getattr(args, name) for name in SCENARIO_OPTIONS})
-    return options.to_config(policy=policy)
+    return ScenarioOptions.from_values(vars(args)).to_config(policy=policy)
 
 
 def _integer_at_least(text: str, minimum: int) -> int:

@@ -21,7 +21,7 @@ import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 STANDARD_GRAVITY = 9.80665
 """m/s^2. Used only to derive the nominal vehicle mass from the 20 N weight of Table I;
@@ -46,7 +46,8 @@ MAX_ACCEL_MPS2 = 10.0
 the tilt the cascade allows with thrust to spare; docs/physics.md)."""
 
 BoundaryRule = Literal["terminate", "hover"]
-PowerSetName = Literal["paper", "zeng"]
+BOUNDARY_RULES: tuple[str, ...] = get_args(BoundaryRule)
+"""Values of :attr:`ScenarioParams.boundary` (and of ``--boundary``)."""
 
 
 def _check_range(
@@ -172,15 +173,19 @@ class PowerParams:
 
 PAPER_POWER = PowerParams()
 ZENG_POWER = PowerParams(name="zeng", blade_profile_power_w=79.86)
-POWER_SETS: dict[str, PowerParams] = {"paper": PAPER_POWER, "zeng": ZENG_POWER}
+POWER_SETS: dict[str, PowerParams] = {power.name: power for power in (PAPER_POWER, ZENG_POWER)}
+"""The shipped power-parameter sets by name."""
 
 
 FITTED_POWER_FILE = Path(__file__).resolve().parent / "data" / "power_fitted.json"
 """Eq. 4 fitted to the bemt vehicle's level flights, written by
 ``maup-mj validate-energy --fit-params`` (the file records how it was made)."""
 
-POWER_SET_NAMES: tuple[str, ...] = ("paper", "zeng", "fitted")
-"""Names accepted by :func:`power_params`."""
+FITTED_POWER_SET = "fitted"
+"""Name of the power set read from :data:`FITTED_POWER_FILE`."""
+
+POWER_SET_NAMES: tuple[str, ...] = (*POWER_SETS, FITTED_POWER_SET)
+"""Names accepted by :func:`power_params` (and by ``--params``)."""
 
 
 def load_fitted_power(path: Path = FITTED_POWER_FILE) -> PowerParams:
@@ -205,7 +210,7 @@ def power_params(name: str) -> PowerParams:
     Raises:
         ValueError: if ``name`` is not a known set (or the fitted file is missing).
     """
-    if name == "fitted":
+    if name == FITTED_POWER_SET:
         return load_fitted_power()
     try:
         return POWER_SETS[name]
@@ -303,10 +308,9 @@ class ScenarioParams:
         _check_range(owner, "speed_mps", self.speed_mps, 0.0, 100.0, low_open=True)
         _check_range(owner, "out_of_area_penalty", self.out_of_area_penalty, None, 0.0)
         _check_range(owner, "start_margin_m", self.start_margin_m, 0.0, self.area_side_m / 2)
-        if self.boundary not in ("terminate", "hover"):
-            raise ValueError(
-                f"{owner}.boundary = {self.boundary!r}; expected 'terminate' or 'hover'"
-            )
+        if self.boundary not in BOUNDARY_RULES:
+            expected = " or ".join(repr(rule) for rule in BOUNDARY_RULES)
+            raise ValueError(f"{owner}.boundary = {self.boundary!r}; expected {expected}")
         if self.base_station_xy_m is not None:
             if len(self.base_station_xy_m) != 2:
                 raise ValueError(

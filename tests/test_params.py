@@ -3,7 +3,9 @@
 import pytest
 
 from maup_mj.params import (
+    BOUNDARY_RULES,
     PAPER_POWER,
+    POWER_SET_NAMES,
     ZENG_POWER,
     CommParams,
     MAUPConfig,
@@ -20,6 +22,18 @@ def test_named_power_sets():
     assert ZENG_POWER.blade_profile_power_w == pytest.approx(79.86)
     assert PAPER_POWER.hover_power_w == pytest.approx(247.39)
     assert ZENG_POWER.hover_power_w == pytest.approx(168.49, abs=0.01)
+
+
+def test_every_listed_power_set_name_resolves_to_a_set_of_that_name():
+    assert POWER_SET_NAMES == ("paper", "zeng", "fitted")
+    for name in POWER_SET_NAMES:
+        assert power_params(name).name == name
+
+
+def test_every_listed_boundary_rule_is_accepted():
+    assert BOUNDARY_RULES == ("terminate", "hover")
+    for rule in BOUNDARY_RULES:
+        assert ScenarioParams(boundary=rule).boundary == rule
 
 
 def test_unknown_power_set_names_the_choices():
@@ -59,7 +73,12 @@ def test_flat_plate_area():
             r"max_distance_m = 500.0 is outside the valid range \[0, 400\]",
         ),
         (ScenarioParams, "speed_mps", float("nan"), r"speed_mps must be a finite number"),
-        (ScenarioParams, "boundary", "bounce", r"boundary = 'bounce'"),
+        (
+            ScenarioParams,
+            "boundary",
+            "bounce",
+            r"boundary = 'bounce'; expected 'terminate' or 'hover'",
+        ),
         (ScenarioParams, "out_of_area_penalty", 5.0, r"out_of_area_penalty"),
         (CommParams, "bandwidth_hz", 0.0, r"bandwidth_hz"),
     ],

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from maup_mj.options import SCENARIO_OPTIONS, ScenarioOptions
+from maup_mj.options import ScenarioOptions
 
 FINAL_EVAL_OPTIONS = ("final_episodes", "final_seed", "final_checkpoint", "final_backend")
 """Options of a train trial that set the evaluation after training."""
@@ -19,8 +19,7 @@ FINAL_EVAL_OPTIONS = ("final_episodes", "final_seed", "final_checkpoint", "final
 
 def eval_config(options: dict[str, Any]) -> Any:
     """The :class:`maup_mj.params.MAUPConfig` of an eval trial's scenario options."""
-    scenario = ScenarioOptions(**{name: options[name] for name in SCENARIO_OPTIONS})
-    return scenario.to_config(policy=options["policy"])
+    return ScenarioOptions.from_values(options).to_config(policy=options["policy"])
 
 
 def run_eval_trial(options: dict[str, Any], work_dir: Path) -> dict[str, Any]:
