@@ -27,6 +27,7 @@ from maup_mj.cli_common import (
 from maup_mj.interrupt import EXIT_INTERRUPTED, install_terminate_handler
 from maup_mj.mujoco_import import import_mujoco
 from maup_mj.registry import load_policy, policy_names
+from maup_mj.task import BACKEND_NAMES
 
 _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.demo", "add_demo_command"),
@@ -57,7 +58,7 @@ def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--backend",
-        choices=["kinematic", "mujoco"],
+        choices=list(BACKEND_NAMES),
         default="kinematic",
         help="slot dynamics (default %(default)s)",
     )

@@ -5,14 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from maup_mj.baselines import BASELINES, Policy
-from maup_mj.params import MAUPConfig
+from maup_mj.params import PAPER_POWER, MAUPConfig
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 
 SHIPPED_SPEEDS_MPS = (10.0, 15.0, 20.0)
 """Speeds V a shipped Tiny MAUP was trained for (power set ``paper``, M = 2, T = 200)."""
 
-SHIPPED_POWER_SET = "paper"
+SHIPPED_POWER_SET = PAPER_POWER.name
+"""Power set the shipped policies were trained with."""
 
 
 SHIPPED_STEMS = {"tiny-maup": "tiny_maup", "tiny-maup-kinematic": "tiny_maup_kinematic"}

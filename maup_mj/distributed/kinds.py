@@ -25,7 +25,7 @@ import json
 import re
 import types
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +33,8 @@ from typing import Any
 from maup_mj.distributed.runners import eval_config
 from maup_mj.distributed.trial import Trial
 from maup_mj.options import ScenarioOptions
+from maup_mj.params import BOUNDARY_RULES, POWER_SETS
+from maup_mj.task import BACKEND_NAMES
 from maup_mj.train.trainer import Args
 
 KEY_FORMAT = 1
@@ -255,6 +257,12 @@ def _short(value: Any) -> str:
     return str(value)
 
 
+def _alternatives(names: Iterable[str], *, none: bool = False) -> str:
+    """``names`` quoted as a list of alternatives: "'a', 'b' or 'c'" (then "or none")."""
+    items = [repr(name) for name in names] + (["none"] if none else [])
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " or " + items[-1]
+
+
 # --------------------------------------------------------------------- built-in kind: train
 @dataclass(frozen=True)
 class TrainTrialOptions(Args):
@@ -279,9 +287,10 @@ class TrainTrialOptions(Args):
             raise ValueError(
                 f"final_checkpoint = {self.final_checkpoint!r}; expected 'best' or 'last'"
             )
-        if self.final_backend not in (None, "kinematic", "mujoco"):
+        if self.final_backend not in (None, *BACKEND_NAMES):
             raise ValueError(
-                f"final_backend = {self.final_backend!r}; expected 'kinematic', 'mujoco' or none"
+                f"final_backend = {self.final_backend!r}; expected "
+                f"{_alternatives(BACKEND_NAMES, none=True)}"
             )
 
 
@@ -310,14 +319,16 @@ class EvalOptions(ScenarioOptions):
     """seed of start positions and policy noise"""
 
     def __post_init__(self) -> None:
-        if self.backend not in ("kinematic", "mujoco"):
-            raise ValueError(f"backend = {self.backend!r}; expected 'kinematic' or 'mujoco'")
+        if self.backend not in BACKEND_NAMES:
+            raise ValueError(f"backend = {self.backend!r}; expected {_alternatives(BACKEND_NAMES)}")
         if self.episodes < 1:
             raise ValueError(f"episodes = {self.episodes!r} must be >= 1")
-        if self.boundary not in (None, "terminate", "hover"):
-            raise ValueError(f"boundary = {self.boundary!r}; expected 'terminate', 'hover' or none")
-        if self.params not in ("paper", "zeng"):
-            raise ValueError(f"params = {self.params!r}; expected 'paper' or 'zeng'")
+        if self.boundary not in (None, *BOUNDARY_RULES):
+            raise ValueError(
+                f"boundary = {self.boundary!r}; expected {_alternatives(BOUNDARY_RULES, none=True)}"
+            )
+        if self.params not in POWER_SETS:
+            raise ValueError(f"params = {self.params!r}; expected {_alternatives(POWER_SETS)}")
 
 
 def _eval_config(options: EvalOptions) -> Any:
