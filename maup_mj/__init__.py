@@ -11,14 +11,9 @@ module that defines the parallel environment; calling it builds the AEC environm
 from __future__ import annotations
 
 import importlib
-import warnings
 from typing import TYPE_CHECKING, Any
 
-# `import mujoco` initialises glfw, which warns when no X display exists. maup-mj renders
-# off-screen only (EGL / OSMesa, see maup_mj.rendering), so that warning is noise here.
-warnings.filterwarnings("ignore", message=r".*DISPLAY environment variable is missing")
-
-from maup_mj.params import (  # noqa: E402
+from maup_mj.params import (
     PAPER_POWER,
     ZENG_POWER,
     CommParams,

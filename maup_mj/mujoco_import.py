@@ -10,13 +10,31 @@ renderer. :func:`import_mujoco` therefore imports both with GL context selection
 and then restores the user's value: rendering
 (:func:`maup_mj.rendering.select_gl_backend`) still reads it and reports an unusable backend
 as a one-line error naming the fix.
+
+The first ``import dm_control.mjcf`` with ``MUJOCO_GL`` unset also probes glfw, which warns
+when no X display exists; :func:`no_display_warning` silences that one warning around such an
+import (this package renders off-screen only), without changing the process's warning filters.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import ModuleType
+
+NO_DISPLAY_WARNING = r".*DISPLAY environment variable is missing"
+"""Message pattern of glfw's warning when it finds no X display."""
+
+
+@contextmanager
+def no_display_warning() -> Iterator[None]:
+    """Ignore glfw's missing-display warning (:data:`NO_DISPLAY_WARNING`) inside the block."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=NO_DISPLAY_WARNING)
+        yield
 
 
 def import_mujoco() -> ModuleType:

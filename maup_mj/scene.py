@@ -29,11 +29,14 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from dm_control import mjcf
 
+from maup_mj.mujoco_import import no_display_warning
 from maup_mj.params import ScenarioParams
 from maup_mj.traffic import CAR, VEHICLE_CLASSES, HighwayLayout, TrafficModel
 from maup_mj.vehicle import ASSETS_DIR
+
+with no_display_warning():  # the first import probes glfw, which warns without an X display
+    from dm_control import mjcf
 
 TEXTURE_DIR = ASSETS_DIR / "textures"
 """Generated textures (``assets/generate_textures.py``; package data of a wheel)."""

@@ -4,6 +4,7 @@ native vector environment and the parameter-sharing mode ``done_agents="keep"``.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -49,6 +50,36 @@ def test_import_registers_every_id_without_importing_the_environments():
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"
+
+
+def test_import_leaves_the_warning_filters_alone_and_the_scene_imports_quietly():
+    # No X display: dm_control's first import probes glfw, which warns unless maup-mj
+    # silences it around that import (and only there).
+    code = (
+        "import warnings\n"
+        "def display_filters():\n"
+        "    return [f for f in warnings.filters if f[1] and 'DISPLAY' in f[1].pattern]\n"
+        "import maup_mj\n"
+        "assert not display_filters(), display_filters()\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    import maup_mj.scene\n"
+        "    assert not display_filters(), display_filters()\n"
+        "display = [str(w.message) for w in caught if 'DISPLAY' in str(w.message)]\n"
+        "assert not display, display\n"
+        "print('ok')\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MUJOCO_GL")}
+    result = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env=env,
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "ok"
