@@ -12,9 +12,10 @@ the control range, the motor lag from the actuator dynamics and gravity from ``m
 from __future__ import annotations
 
 import importlib.resources
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import mujoco
 import numpy as np
@@ -183,6 +184,17 @@ def _is_identity_quat(quat: np.ndarray) -> bool:
     return bool(np.allclose(np.abs(quat), [1.0, 0.0, 0.0, 0.0], atol=1e-9))
 
 
+class _Rotor(NamedTuple):
+    """One rotor as the model defines it (see :class:`VehicleProperties`)."""
+
+    position_m: tuple[float, ...]
+    radius_m: float
+    yaw_sign: int
+    yaw_moment_m: float
+    thrust_range_n: tuple[float, ...]
+    time_constant_s: float
+
+
 def read_vehicle(model: mujoco.MjModel, prefix: str = "") -> VehicleProperties:
     """Read the quadrotor whose element names start with ``prefix`` from a compiled model.
 
@@ -196,6 +208,29 @@ def read_vehicle(model: mujoco.MjModel, prefix: str = "") -> VehicleProperties:
             controller and the power model rely on (rotor axes along body z, identical
             rotors, filter motor dynamics, diagonal inertia, gravity along -z).
     """
+    body = _vehicle_body(model, prefix)
+    rotors = [_read_rotor(model, prefix, body, i) for i in range(N_ROTORS)]
+    _check_identical_rotors(rotors)
+    g = _gravity_mps2(model)
+    inertia = model.body_inertia[body]
+    first = rotors[0]
+    return VehicleProperties(
+        mass_kg=float(model.body_subtreemass[body]),
+        inertia_kgm2=(float(inertia[0]), float(inertia[1]), float(inertia[2])),
+        rotor_positions_m=tuple(rotor.position_m for rotor in rotors),
+        rotor_radius_m=first.radius_m,
+        yaw_signs=tuple(rotor.yaw_sign for rotor in rotors),
+        yaw_moment_m=first.yaw_moment_m,
+        thrust_min_n=first.thrust_range_n[0],
+        thrust_max_n=first.thrust_range_n[1],
+        motor_time_constant_s=first.time_constant_s,
+        gravity_mps2=g,
+        timestep_s=float(model.opt.timestep),
+    )
+
+
+def _vehicle_body(model: mujoco.MjModel, prefix: str) -> int:
+    """Id of the vehicle body, checked to be one rigid body with body-aligned inertia axes."""
     body = _object_id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + BODY_NAME)
     mass = float(model.body_subtreemass[body])
     if not np.isclose(mass, model.body_mass[body], rtol=1e-12):
@@ -208,83 +243,84 @@ def read_vehicle(model: mujoco.MjModel, prefix: str = "") -> VehicleProperties:
             f"body {prefix + BODY_NAME!r} has inertia axes rotated from the body axes "
             f"(iquat {model.body_iquat[body].tolist()}); set diaginertia in the body frame"
         )
-    com = model.body_ipos[body]
+    return body
 
-    positions = []
-    radii = []
-    signs = []
-    yaw_moments = []
-    ranges = []
-    lags = []
-    for i in range(N_ROTORS):
-        site = _object_id(model, mujoco.mjtObj.mjOBJ_SITE, prefix + rotor_site_name(i))
-        if model.site_bodyid[site] != body:
-            raise ValueError(f"site {prefix + rotor_site_name(i)!r} is not on the vehicle body")
-        if not _is_identity_quat(model.site_quat[site]):
-            raise ValueError(
-                f"site {prefix + rotor_site_name(i)!r} is rotated "
-                f"(quat {model.site_quat[site].tolist()}); rotor axes must be the body z axis"
-            )
-        positions.append(tuple(float(v) for v in model.site_pos[site] - com))
-        geom = _object_id(model, mujoco.mjtObj.mjOBJ_GEOM, prefix + rotor_geom_name(i))
-        radii.append(float(model.geom_size[geom, 0]))
 
-        actuator = _object_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, prefix + motor_name(i))
-        name = prefix + motor_name(i)
-        if model.actuator_trntype[actuator] != mujoco.mjtTrn.mjTRN_SITE or (
-            model.actuator_trnid[actuator, 0] != site
-        ):
-            raise ValueError(f"actuator {name!r} must act on site {prefix + rotor_site_name(i)!r}")
-        gear = model.actuator_gear[actuator]
-        if not np.allclose(gear[:5], [0.0, 0.0, 1.0, 0.0, 0.0]) or gear[5] == 0.0:
-            raise ValueError(
-                f"actuator {name!r} gear {gear.tolist()} must be '0 0 1 0 0 +-k_m' (thrust along "
-                "the rotor axis, yaw reaction torque k_m per newton)"
-            )
-        signs.append(1 if gear[5] > 0 else -1)
-        yaw_moments.append(abs(float(gear[5])))
-        if (
-            int(model.actuator_dyntype[actuator]) not in _FILTER_DYNAMICS
-            or model.actuator_gaintype[actuator] != mujoco.mjtGain.mjGAIN_FIXED
-            or model.actuator_gainprm[actuator, 0] != 1.0
-            or model.actuator_biastype[actuator] != mujoco.mjtBias.mjBIAS_NONE
-        ):
-            raise ValueError(
-                f"actuator {name!r} must be a first-order filter with unit gain and no bias "
-                "(force = act = lagged thrust command)"
-            )
-        lags.append(float(model.actuator_dynprm[actuator, 0]))
-        if not model.actuator_ctrllimited[actuator]:
-            raise ValueError(f"actuator {name!r} must have a ctrlrange (the thrust range)")
-        ranges.append(tuple(float(v) for v in model.actuator_ctrlrange[actuator]))
+def _read_rotor(model: mujoco.MjModel, prefix: str, body: int, index: int) -> _Rotor:
+    """Rotor ``index``: its thrust site, disc geom and motor, checked."""
+    site_name = prefix + rotor_site_name(index)
+    site = _object_id(model, mujoco.mjtObj.mjOBJ_SITE, site_name)
+    if model.site_bodyid[site] != body:
+        raise ValueError(f"site {site_name!r} is not on the vehicle body")
+    if not _is_identity_quat(model.site_quat[site]):
+        raise ValueError(
+            f"site {site_name!r} is rotated "
+            f"(quat {model.site_quat[site].tolist()}); rotor axes must be the body z axis"
+        )
+    position = tuple(float(v) for v in model.site_pos[site] - model.body_ipos[body])
+    geom = _object_id(model, mujoco.mjtObj.mjOBJ_GEOM, prefix + rotor_geom_name(index))
+    name = prefix + motor_name(index)
+    actuator = _object_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+    gear = _check_motor(model, actuator, name, site, site_name)
+    return _Rotor(
+        position_m=position,
+        radius_m=float(model.geom_size[geom, 0]),
+        yaw_sign=1 if gear[5] > 0 else -1,
+        yaw_moment_m=abs(float(gear[5])),
+        thrust_range_n=tuple(float(v) for v in model.actuator_ctrlrange[actuator]),
+        time_constant_s=float(model.actuator_dynprm[actuator, 0]),
+    )
 
+
+def _check_motor(
+    model: mujoco.MjModel, actuator: int, name: str, site: int, site_name: str
+) -> np.ndarray:
+    """Check that motor actuator ``name`` is a lagged thrust on ``site`` with a yaw reaction
+    torque and a thrust range; returns its gear."""
+    if model.actuator_trntype[actuator] != mujoco.mjtTrn.mjTRN_SITE or (
+        model.actuator_trnid[actuator, 0] != site
+    ):
+        raise ValueError(f"actuator {name!r} must act on site {site_name!r}")
+    gear = model.actuator_gear[actuator]
+    if not np.allclose(gear[:5], [0.0, 0.0, 1.0, 0.0, 0.0]) or gear[5] == 0.0:
+        raise ValueError(
+            f"actuator {name!r} gear {gear.tolist()} must be '0 0 1 0 0 +-k_m' (thrust along "
+            "the rotor axis, yaw reaction torque k_m per newton)"
+        )
+    if (
+        int(model.actuator_dyntype[actuator]) not in _FILTER_DYNAMICS
+        or model.actuator_gaintype[actuator] != mujoco.mjtGain.mjGAIN_FIXED
+        or model.actuator_gainprm[actuator, 0] != 1.0
+        or model.actuator_biastype[actuator] != mujoco.mjtBias.mjBIAS_NONE
+    ):
+        raise ValueError(
+            f"actuator {name!r} must be a first-order filter with unit gain and no bias "
+            "(force = act = lagged thrust command)"
+        )
+    if not model.actuator_ctrllimited[actuator]:
+        raise ValueError(f"actuator {name!r} must have a ctrlrange (the thrust range)")
+    return gear
+
+
+def _check_identical_rotors(rotors: Sequence[_Rotor]) -> None:
+    """Raise ValueError unless all rotors share one radius, k_m, thrust range and lag."""
     for label, values in (
-        ("rotor radius", radii),
-        ("yaw moment k_m", yaw_moments),
-        ("thrust range", ranges),
-        ("motor time constant", lags),
+        ("rotor radius", [rotor.radius_m for rotor in rotors]),
+        ("yaw moment k_m", [rotor.yaw_moment_m for rotor in rotors]),
+        ("thrust range", [rotor.thrust_range_n for rotor in rotors]),
+        ("motor time constant", [rotor.time_constant_s for rotor in rotors]),
     ):
         if any(not np.allclose(v, values[0], rtol=1e-12) for v in values):
             raise ValueError(f"all rotors must share one {label}, got {values}")
 
+
+def _gravity_mps2(model: mujoco.MjModel) -> float:
+    """Magnitude of the model's gravity [m/s^2], checked to point along -z."""
     gravity = np.asarray(model.opt.gravity, dtype=np.float64)
     g = float(np.linalg.norm(gravity))
     if g <= 0.0 or not np.allclose(gravity[:2], 0.0) or gravity[2] >= 0.0:
         raise ValueError(f"gravity must point along -z, got {gravity.tolist()} m/s^2")
-    inertia = model.body_inertia[body]
-    return VehicleProperties(
-        mass_kg=mass,
-        inertia_kgm2=(float(inertia[0]), float(inertia[1]), float(inertia[2])),
-        rotor_positions_m=tuple(positions),
-        rotor_radius_m=radii[0],
-        yaw_signs=tuple(signs),
-        yaw_moment_m=yaw_moments[0],
-        thrust_min_n=ranges[0][0],
-        thrust_max_n=ranges[0][1],
-        motor_time_constant_s=lags[0],
-        gravity_mps2=g,
-        timestep_s=float(model.opt.timestep),
-    )
+    return g
 
 
 def yaw_moment_for_power(

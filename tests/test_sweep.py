@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from maup_mj.distributed.executors import MissingExtraError, import_ray, run_trials
-from maup_mj.distributed.kinds import TrainTrialOptions, make_trial
+from maup_mj.distributed.kinds import TrainTrialOptions, coerce_value, make_trial
 from maup_mj.distributed.report import write_results_csv
 from maup_mj.distributed.sweep import add_sweep_command, load_sweep
 from maup_mj.distributed.trial import execute_trial
@@ -148,6 +148,48 @@ def test_unknown_suffix_is_rejected(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------- trials
+@pytest.mark.parametrize(
+    ("value", "annotation", "expected"),
+    [
+        ("1e-4", float, 1e-4),  # PyYAML reads 1e-4 as a string
+        (3, float, 3.0),
+        (2.0, int, 2),
+        (" -12 ", int, -12),
+        (True, bool, True),
+        ("fast", str, "fast"),
+        ("none", str, "none"),
+        ("None", int | None, None),
+        (None, float | None, None),
+        (4, int | None, 4),
+    ],
+)
+def test_sweep_values_are_converted_to_the_option_type(
+    value: object, annotation: object, expected: object
+) -> None:
+    converted = coerce_value(value, annotation, "x")
+    assert converted == expected and type(converted) is type(expected)
+
+
+@pytest.mark.parametrize(
+    ("value", "annotation", "message"),
+    [
+        (True, int, r"'x' = True must be of type int$"),
+        (2.5, int, r"must be of type int$"),
+        ("abc", float, r"must be of type float$"),
+        (1, bool, r"must be of type bool$"),
+        (3, str | None, r"must be of type str or none$"),
+        (None, int, r"'x' must not be None"),
+        ([1], list, r"unsupported type"),
+        (1, int | str, r"unsupported type"),
+    ],
+)
+def test_bad_sweep_values_name_the_option_and_the_type(
+    value: object, annotation: object, message: str
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        coerce_value(value, annotation, "x")
+
+
 def test_trial_key_depends_only_on_non_default_options() -> None:
     base = make_trial("train", {"lr": 5e-4, "seed": 2})
     assert make_trial("train", {"seed": 2, "lr": 0.0005}).key == base.key

@@ -103,35 +103,16 @@ def run_trials(
         ValueError: bad arguments or duplicate trials (before anything runs).
         MissingExtraError: ``executor="ray"`` without Ray installed.
     """
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor = {executor!r}; expected one of {list(EXECUTORS)}")
-    if max_concurrent is not None and (not isinstance(max_concurrent, int) or max_concurrent < 1):
-        raise ValueError(f"max_concurrent = {max_concurrent!r} must be an integer >= 1")
-    if not isinstance(retries, int) or retries < 0:
-        raise ValueError(f"retries = {retries!r} must be an integer >= 0")
-    if address is not None and executor != "ray":
-        raise ValueError(f"address = {address!r} is only used by the ray executor")
-    seen: dict[str, str] = {}
-    for trial in trials:
-        if trial.key in seen:
-            raise ValueError(
-                f"trials {seen[trial.key]!r} and {trial.trial_id!r} are the same run (key {trial.key})"
-            )
-        seen[trial.key] = trial.trial_id
+    _check_run_arguments(executor, max_concurrent, address, retries)
+    _check_unique(trials)
     if executor == "ray":
         import_ray()
     log = log or _log_to_stderr
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
-    results: dict[str, TrialResult] = {}
-    pending: list[Trial] = []
-    for trial in trials:
-        cached = find_finished(out, trial) if skip_finished else None
-        if cached is not None:
-            results[trial.key] = cached
-        else:
-            pending.append(trial)
+    results = _finished_results(trials, out) if skip_finished else {}
+    pending = [trial for trial in trials if trial.key not in results]
     if results:
         log(f"{len(results)} of {len(trials)} trials already finished in {out}: skipped")
     if pending:
@@ -146,6 +127,41 @@ def run_trials(
         finally:
             backend.close()
     return [results[trial.key] for trial in trials]
+
+
+def _check_run_arguments(
+    executor: str, max_concurrent: int | None, address: str | None, retries: int
+) -> None:
+    """Raise ValueError for a bad argument of :func:`run_trials` (naming it)."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor = {executor!r}; expected one of {list(EXECUTORS)}")
+    if max_concurrent is not None and (not isinstance(max_concurrent, int) or max_concurrent < 1):
+        raise ValueError(f"max_concurrent = {max_concurrent!r} must be an integer >= 1")
+    if not isinstance(retries, int) or retries < 0:
+        raise ValueError(f"retries = {retries!r} must be an integer >= 0")
+    if address is not None and executor != "ray":
+        raise ValueError(f"address = {address!r} is only used by the ray executor")
+
+
+def _check_unique(trials: Sequence[Trial]) -> None:
+    """Raise ValueError naming two trials that are the same run (the same key)."""
+    seen: dict[str, str] = {}
+    for trial in trials:
+        if trial.key in seen:
+            raise ValueError(
+                f"trials {seen[trial.key]!r} and {trial.trial_id!r} are the same run (key {trial.key})"
+            )
+        seen[trial.key] = trial.trial_id
+
+
+def _finished_results(trials: Sequence[Trial], out: Path) -> dict[str, TrialResult]:
+    """The stored results of the trials finished under ``out``, by key."""
+    results: dict[str, TrialResult] = {}
+    for trial in trials:
+        cached = find_finished(out, trial)
+        if cached is not None:
+            results[trial.key] = cached
+    return results
 
 
 def find_finished(out_dir: Path, trial: Trial) -> TrialResult | None:

@@ -119,34 +119,56 @@ def coerce_value(value: Any, annotation: Any, name: str) -> Any:
         if optional:
             return None
         raise ValueError(f"option {name!r} must not be None")
-    if len(base) != 1:
+    if len(base) != 1 or base[0] not in _CONVERTERS:
         raise ValueError(f"option {name!r} has an unsupported type {annotation!r}")
     expected = base[0]
-    if expected is bool:
-        if isinstance(value, bool):
-            return value
-    elif expected is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if isinstance(value, float) and value.is_integer():
-            return int(value)
-        if isinstance(value, str) and re.fullmatch(r"[+-]?\d+", value.strip()):
-            return int(value)
-    elif expected is float:
-        if isinstance(value, int | float) and not isinstance(value, bool):
+    converted = _CONVERTERS[expected](value)
+    if converted is _MISMATCH:
+        type_name = expected.__name__ + (" or none" if optional else "")
+        raise ValueError(f"option {name!r} = {value!r} must be of type {type_name}")
+    return converted
+
+
+_MISMATCH = object()
+"""What a converter of :data:`_CONVERTERS` returns for a value it does not accept."""
+
+
+def _to_bool(value: Any) -> Any:
+    return value if isinstance(value, bool) else _MISMATCH
+
+
+def _to_int(value: Any) -> Any:
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    if isinstance(value, str) and re.fullmatch(r"[+-]?\d+", value.strip()):
+        return int(value)
+    return _MISMATCH
+
+
+def _to_float(value: Any) -> Any:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, str):
+        try:
             return float(value)
-        if isinstance(value, str):
-            try:
-                return float(value)
-            except ValueError:
-                pass
-    elif expected is str:
-        if isinstance(value, str):
-            return value
-    else:
-        raise ValueError(f"option {name!r} has an unsupported type {annotation!r}")
-    type_name = expected.__name__ + (" or none" if optional else "")
-    raise ValueError(f"option {name!r} = {value!r} must be of type {type_name}")
+        except ValueError:
+            pass
+    return _MISMATCH
+
+
+def _to_str(value: Any) -> Any:
+    return value if isinstance(value, str) else _MISMATCH
+
+
+_CONVERTERS: dict[type, Callable[[Any], Any]] = {
+    bool: _to_bool,
+    int: _to_int,
+    float: _to_float,
+    str: _to_str,
+}
+"""Option field type -> converter of a sweep value to it (or :data:`_MISMATCH`)."""
 
 
 def _is_union(annotation: Any) -> bool:

@@ -34,7 +34,7 @@ import re
 import shutil
 import signal
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -133,25 +133,56 @@ def parse_sweep(data: Mapping[str, Any], source: Path) -> Sweep:
     Raises:
         ValueError: naming the first bad key or value and where it is.
     """
-    from maup_mj.distributed.kinds import TRIAL_KINDS, build_options, get_kind, make_trial
-
     where = f"sweep file {source.name}"
+    _check_top_level_keys(data, where)
+    name = _sweep_name(data, source, where)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ValueError(f"{where}: description must be a string")
+    default_kind = _kind_name(data.get("kind", "train"), f"{where}: kind")
+    default_seeds = _seeds(data.get("seeds", [1]), f"{where}: seeds")
+    fixed = _fixed_options(data, where)
+    trials: dict[str, Trial] = {}
+    for index, grid in enumerate(_grid_tables(data, where), start=1):
+        grid_where = f"{where}, grid {index}"
+        kind_name = _kind_name(grid.get("kind", default_kind), f"{grid_where}: kind")
+        seeds = _seeds(grid["seeds"], f"{grid_where}: seeds") if "seeds" in grid else default_seeds
+        for trial in _grid_trials(kind_name, fixed[kind_name], grid, seeds, grid_where):
+            trials.setdefault(trial.key, trial)
+    ordered = tuple(trials.values())
+    return Sweep(
+        name=name,
+        description=description,
+        trials=ordered,
+        varying=varying_options(ordered),
+        source=source,
+    )
+
+
+def _check_top_level_keys(data: Mapping[str, Any], where: str) -> None:
+    from maup_mj.distributed.kinds import TRIAL_KINDS
+
     valid = sorted((*SWEEP_KEYS, *TRIAL_KINDS))
     for key in data:
         if key not in valid:
             raise ValueError(
                 f"{where}: unknown key {key!r}; valid top-level keys: {', '.join(valid)}"
             )
+
+
+def _sweep_name(data: Mapping[str, Any], source: Path, where: str) -> str:
     name = data.get("name", source.stem)
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9._-]+", name):
         raise ValueError(
             f"{where}: name = {name!r} must be a folder name of letters, digits, '.', '_', '-'"
         )
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise ValueError(f"{where}: description must be a string")
-    default_kind = _kind_name(data.get("kind", "train"), f"{where}: kind")
-    default_seeds = _seeds(data.get("seeds", [1]), f"{where}: seeds")
+    return name
+
+
+def _fixed_options(data: Mapping[str, Any], where: str) -> dict[str, dict[str, Any]]:
+    """The fixed options of each trial kind (its table, e.g. ``[train]``), checked."""
+    from maup_mj.distributed.kinds import TRIAL_KINDS, build_options, get_kind
+
     fixed: dict[str, dict[str, Any]] = {}
     for kind_name in TRIAL_KINDS:
         table = data.get(kind_name, {})
@@ -163,39 +194,48 @@ def parse_sweep(data: Mapping[str, Any], source: Path) -> Sweep:
         if table:  # checked even if no grid uses this kind
             build_options(get_kind(kind_name), table, f"{where}: [{kind_name}]")
         fixed[kind_name] = table
+    return fixed
 
+
+def _grid_tables(data: Mapping[str, Any], where: str) -> list[dict[str, Any]]:
+    """The grids of the sweep: ``[grid]`` (one), ``[[grid]]`` (a list) or none (one empty)."""
     grids = data.get("grid", [{}])
     grids = [grids] if isinstance(grids, dict) else grids
     if not isinstance(grids, list) or not all(isinstance(grid, dict) for grid in grids):
         raise ValueError(f"{where}: grid must be a table ([grid]) or a list of tables ([[grid]])")
-    trials: dict[str, Trial] = {}
-    for index, grid in enumerate(grids, start=1):
-        grid_where = f"{where}, grid {index}"
-        kind_name = _kind_name(grid.get("kind", default_kind), f"{grid_where}: kind")
-        seeds = _seeds(grid["seeds"], f"{grid_where}: seeds") if "seeds" in grid else default_seeds
-        axes = _underscored({key: value for key, value in grid.items() if key not in GRID_KEYS})
-        for key, values in axes.items():
-            if key == "seed":
-                raise ValueError(f"{grid_where}: 'seed' is not a grid key; use 'seeds'")
-            if not isinstance(values, list) or not values:
-                raise ValueError(
-                    f"{grid_where}: {key!r} must be a non-empty list of values "
-                    f"(a single value belongs in [{kind_name}])"
-                )
-        label_keys = (*axes, "seed")
-        for point in itertools.product(*axes.values()):
-            for seed in seeds:
-                options = {**fixed[kind_name], **dict(zip(axes, point, strict=True)), "seed": seed}
-                trial = make_trial(kind_name, options, label_keys=label_keys, where=grid_where)
-                trials.setdefault(trial.key, trial)
-    ordered = tuple(trials.values())
-    return Sweep(
-        name=name,
-        description=description,
-        trials=ordered,
-        varying=varying_options(ordered),
-        source=source,
-    )
+    return grids
+
+
+def _grid_trials(
+    kind_name: str,
+    fixed: Mapping[str, Any],
+    grid: Mapping[str, Any],
+    seeds: Sequence[int],
+    where: str,
+) -> Iterator[Trial]:
+    """The trials of one grid: every point of its Cartesian product, once per seed."""
+    from maup_mj.distributed.kinds import make_trial
+
+    axes = _grid_axes(grid, kind_name, where)
+    label_keys = (*axes, "seed")
+    for point in itertools.product(*axes.values()):
+        for seed in seeds:
+            options = {**fixed, **dict(zip(axes, point, strict=True)), "seed": seed}
+            yield make_trial(kind_name, options, label_keys=label_keys, where=where)
+
+
+def _grid_axes(grid: Mapping[str, Any], kind_name: str, where: str) -> dict[str, list[Any]]:
+    """The option lists of one grid (its keys besides :data:`GRID_KEYS`), checked."""
+    axes = _underscored({key: value for key, value in grid.items() if key not in GRID_KEYS})
+    for key, values in axes.items():
+        if key == "seed":
+            raise ValueError(f"{where}: 'seed' is not a grid key; use 'seeds'")
+        if not isinstance(values, list) or not values:
+            raise ValueError(
+                f"{where}: {key!r} must be a non-empty list of values "
+                f"(a single value belongs in [{kind_name}])"
+            )
+    return axes
 
 
 def _underscored(table: Mapping[str, Any]) -> dict[str, Any]:
