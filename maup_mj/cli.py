@@ -34,10 +34,10 @@ _COMMANDS: tuple[tuple[str, str], ...] = (
     ("maup_mj.train.prune", "add_prune_command"),
     ("maup_mj.train.export", "add_export_command"),
     ("maup_mj.train.size", "add_size_command"),
-    ("maup_mj.video", "add_render_command"),
+    ("maup_mj.video.command", "add_render_command"),
     ("maup_mj.validation", "add_validate_energy_command"),
     ("maup_mj.reproduce", "add_reproduce_command"),
-    ("maup_mj.bench", "add_bench_command"),
+    ("maup_mj.bench.command", "add_bench_command"),
     ("maup_mj.distributed.sweep", "add_sweep_command"),
     ("maup_mj.physics_report", "add_physics_report_command"),
 )

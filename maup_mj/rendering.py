@@ -10,7 +10,7 @@ whose platform is fixed when it is first imported, must not have been imported f
 another platform (that case raises :class:`GLBackendError` saying so).
 
 Cost on software OpenGL (Mesa llvmpipe on 2 shared cores, measured with
-:func:`maup_mj.video.bench_render` in the highway arena at 320x240): the default settings
+:func:`maup_mj.bench.render.bench_render` in the highway arena at 320x240): the default settings
 render a downward camera at 210-420 frames/s; shadow maps (a depth pass per light and frame)
 divide that by 6-12, 4x multisampling by 1.2-4. Both are off in the default :data:`FAST`
 settings, as are haze and reflections (an extra pass

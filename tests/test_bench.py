@@ -5,12 +5,18 @@ check that each target produces every figure its table and the README rely on.""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
+from typing import Any
 
 import pytest
 
-from maup_mj.bench import bench_physics, print_physics
-from maup_mj.bench_kinematic import bench_kinematic, print_kinematic
+from maup_mj.bench.command import BENCHMARKS, TARGET_OPTIONS
+from maup_mj.bench.distributed import available_executors, bench_distributed, print_distributed
+from maup_mj.bench.kinematic import bench_kinematic, print_kinematic
+from maup_mj.bench.physics import bench_physics, print_physics
+from maup_mj.cli import main
 
 
 def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]) -> None:
@@ -32,15 +38,64 @@ def test_kinematic_target_measures_every_figure(capsys: pytest.CaptureFixture[st
     assert "UAV-slots/s" in capsys.readouterr().out
 
 
-def test_render_target_times_every_camera() -> None:
+def test_render_target_times_every_camera(capsys: pytest.CaptureFixture[str]) -> None:
     from maup_mj.rendering import GLBackendError, select_gl_backend
 
     try:
         select_gl_backend()
     except GLBackendError as error:
         pytest.skip(f"no off-screen OpenGL backend: {error}")
-    from maup_mj.video import bench_render
+    from maup_mj.bench.render import bench_render, print_render
 
     figures = bench_render(sizes=((160, 120),), frames=3, video_slots=1, verbose=False)
     assert {"camera_fps", "settings_fps", "video", "gl_backend"} <= set(figures)
     assert all(fps > 0.0 for row in figures["camera_fps"].values() for fps in row.values())
+    assert capsys.readouterr().out == ""  # verbose=False prints nothing
+    print_render(figures)
+    assert "frames per second by render settings at 160x120" in capsys.readouterr().out
+
+
+def test_distributed_target_times_each_executor(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sweep = tmp_path / "one_eval.toml"
+    sweep.write_text('kind = "eval"\nseeds = [0]\n[eval]\nepisodes = 1\nslots = 2\n')
+    figures = bench_distributed(sweep=sweep, repeats=1, max_concurrent=1)
+    print_distributed(figures)
+    assert list(figures["runs"]) == list(available_executors())
+    for (run,) in figures["runs"].values():
+        assert run["ok"] == 1 and run["wall_s"] > 0.0 and run["trials"][0]["cpu_s"] > 0.0
+    out = capsys.readouterr().out
+    assert "identical results across executors and runs: True" in out
+    assert "local: sweep wall" in out
+    if "ray" in figures["runs"]:
+        assert "ray init_s" in out and len(figures["ray_startup"]) == 1
+
+
+def test_every_target_is_a_command_line_choice() -> None:
+    assert set(BENCHMARKS) == {"physics", "kinematic", "render", "distributed"}
+    with pytest.raises(SystemExit):
+        main(["bench", "nonsense"])
+
+
+def fake_run(seconds: float, **options: Any) -> dict[str, Any]:
+    return {"seconds": seconds, **options}
+
+
+def fake_show(figures: dict[str, Any]) -> None:
+    print("fake table", sorted(figures))
+
+
+def test_bench_command_passes_seconds_and_target_options(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(BENCHMARKS, "fake", (__name__, "fake_run", "fake_show"))
+    monkeypatch.setitem(TARGET_OPTIONS, "fake", ("repeats", "sweep"))
+    assert main(["bench", "fake", "--json", "--seconds", "0.5", "--repeats", "3"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["seconds"] == 0.5 and figures["repeats"] == 3
+    assert figures["sweep"].endswith("tiny.toml")
+    assert main(["bench", "fake"]) == 0
+    assert capsys.readouterr().out == "fake table ['repeats', 'seconds', 'sweep']\n"
+    assert main(["bench", "fake", "--seconds", "0"]) == 2
+    assert "--seconds must be > 0" in capsys.readouterr().err

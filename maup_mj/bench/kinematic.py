@@ -1,5 +1,5 @@
-"""Throughput of the kinematic backend: PettingZoo steps per second and batched UAV-slots
-per second (printed figures, never asserted)."""
+"""``maup-mj bench kinematic``: throughput of the kinematic backend, PettingZoo steps per
+second and batched UAV-slots per second (printed figures, never asserted)."""
 
 from __future__ import annotations
 

@@ -1,13 +1,8 @@
-"""``maup-mj bench``: throughput benchmarks (printed figures, never asserted by tests).
+"""``maup-mj bench physics``: bare MuJoCo against the full physics stack, and the training
+rate on MuJoCo (printed figures, never asserted by tests).
 
-Targets are looked up in :data:`BENCHMARKS` (name -> (module, run function, print function)),
-imported lazily so that a module can add its own benchmark by adding one entry here or by
-calling :func:`register_benchmark` before the parser is built. A run function takes the
-measuring time per figure in seconds and returns a JSON-serialisable dict; a print function
-prints that dict as a table.
-
-``physics`` measures, for one world of 1, 2 and 8 drones and for 32 worlds of 2 drones, in
-the same run and on the same models:
+It measures, for one world of 1, 2 and 8 drones and for 32 worlds of 2 drones, in the same
+run and on the same models:
 
 * ``bare``: ``mj_step`` of the backend's physics models with constant (hover) controls, one
   whole slot per call, i.e. MuJoCo alone, at the exact hover equilibrium, with the options
@@ -25,43 +20,18 @@ the same run and on the same models:
   drag held, state restored before every call). MuJoCo itself is cheaper at the exact
   equilibrium (``mju_mulMatTVec`` skips the exact zeros of hover in the rotor wrenches and
   velocities), so ``stack / bare state`` is about the share of the stack's time that MuJoCo
-  takes in the states the stack really flies, and ``stack / bare`` is bounded by
-  about 85 to 90 % (MuJoCo's step from mid-hop states vs the equilibrium: 2.30 vs 2.06 us at
-  1 drone, 11.2 vs 9.65 us at 8 drones).
+  takes in the states the stack really flies, and ``stack / bare`` is bounded by MuJoCo's
+  cost in mid-hop states against the equilibrium.
 
 All are in drone-physics-steps per second (drones x 500 Hz steps per wall second). Each
 figure is the best of several short rounds, alternating bare and stack, because the machine is
-shared and interference only ever slows a round down.
-
-Recorded figures (``maup-mj bench physics --json``, 3 s per figure, this shared 2-core
-machine; medians of 3 runs, ratio = median of the runs' ratios; thousands of drone-steps/s):
-
-========  =====================  =========================================================
-config    before: Python loop    after: compiled slot loop (fused_slot_kernel)
-========  =====================  =========================================================
-1 x 1     455 bare, 63 stack,    337 bare, 248 stack, 70 % (378 bare state, 65 %); 496x
-          14 %; 126x real time   real time
-1 x 2     456, 73, 17 %; 73x     629, 453, 73 % (544 bare state, 83 %); 453x
-1 x 8     549, 175, 34 %; 44x    815, 526, 65 % (666 bare state, 81 %); 131x
-32 x 2    790, 425, 54 %; 13x    818, 552, 73 % (670 bare state, 89 %); 17x
-========  =====================  =========================================================
-
-Per-slot CPU time (``time.thread_time``, bare and stack interleaved in one process, which is
-less sensitive to the other processes on the machine) gave 66 %, 74 %, 65 % and 72 % for the
-four configurations after the change. Single runs scatter by +-10 points (another process
-taking the core during one round of a figure), so compare medians, and compare rows only within
-one run. Python now runs about 0.25 ms (1 drone) to 0.5 ms (8 drones) per slot; the rest of the
-gap to ``bare`` is the controller and rotor power (about 0.5 us per drone per control period in
-the loop) and MuJoCo's own cost in flight states. ``MujocoBackend(..., threads=2)`` stepped the
-8 physics chunks of 32 x 2 only 1.07x to 1.14x faster, since the machine's second core was busy
-with other work.
+shared and interference only ever slows a round down. Single runs scatter (another process
+taking the core during one round of a figure), so compare medians of several runs, and
+compare rows only within one run.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import json
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -75,34 +45,8 @@ from maup_mj.params import MAUPConfig
 PHYSICS_CONFIGS: tuple[tuple[int, int], ...] = ((1, 1), (1, 2), (1, 8), (32, 2))
 """(worlds, drones per world) of the physics benchmark."""
 
-BENCHMARKS: dict[str, tuple[str, str, str]] = {
-    "physics": ("maup_mj.bench", "bench_physics", "print_physics"),
-    "kinematic": ("maup_mj.bench_kinematic", "bench_kinematic", "print_kinematic"),
-    "render": ("maup_mj.video", "bench_render_target", "print_render_figures"),
-}
-"""Benchmark name -> (module, run function, print function)."""
-
 _ROUNDS = 3
-
-
-def register_benchmark(name: str, module: str, run: str, show: str) -> None:
-    """Add a benchmark target (call before :func:`add_bench_command`).
-
-    Args:
-        name: Target name on the command line.
-        module: Importable module holding the two functions.
-        run: Name of ``run(seconds: float) -> dict``.
-        show: Name of ``show(figures: dict) -> None``.
-    """
-    if not name.isidentifier() or name == "all":
-        raise ValueError(f"benchmark name {name!r} must be an identifier other than 'all'")
-    BENCHMARKS[name] = (module, run, show)
-
-
-def _resolve(name: str) -> tuple[Callable[[float], dict[str, Any]], Callable[[dict], None]]:
-    module_name, run, show = BENCHMARKS[name]
-    module = importlib.import_module(module_name)
-    return getattr(module, run), getattr(module, show)
+"""Rounds per figure; each figure keeps its best round."""
 
 
 def _bare_rate(
@@ -136,6 +80,26 @@ def _step_rate(backend: Any, seconds: float, from_state: bool) -> float:
     """The measurement of :func:`_bare_rate` with the models' current options."""
     steps = backend.physics_steps_per_control * backend.control_steps_per_slot
     models = backend.models
+    datas = _measurement_datas(backend, from_state)
+    starts = [mujoco.MjData(model) for model in models] if from_state else []
+    for start, data, model in zip(starts, datas, models, strict=False):
+        mujoco.mj_copyData(start, model, data)
+
+    def step(index: int) -> None:
+        model, data = models[index], datas[index]
+        if from_state:
+            mujoco.mj_copyData(data, model, starts[index])  # ~10 us, open loop stays short
+        mujoco.mj_step(model, data, steps)  # the bindings release the GIL while stepping
+
+    threads = min(backend.threads, len(models))
+    calls, elapsed = _timed_calls(step, len(models), threads, seconds)
+    return calls * steps * backend.n_worlds * backend.n_uavs / elapsed
+
+
+def _measurement_datas(backend: Any, from_state: bool) -> list[mujoco.MjData]:
+    """Fresh MjData per physics model: copies of the chunks' current state (``from_state``)
+    or every drone level and at rest at its current position with the hover thrust."""
+    models = backend.models
     datas = [mujoco.MjData(model) for model in models]
     hover = backend.vehicle.hover_thrust_n
     swarms = [chunk.swarm for chunk in backend._chunks]
@@ -149,31 +113,28 @@ def _step_rate(backend: Any, seconds: float, from_state: bool) -> float:
         data.qpos[swarm.qpos_index[..., 3:]] = (1.0, 0.0, 0.0, 0.0)
         data.ctrl[:] = hover
         data.act[:] = hover
-    starts = [mujoco.MjData(model) for model in models] if from_state else []
-    for start, data, model in zip(starts, datas, models, strict=False):
-        mujoco.mj_copyData(start, model, data)
+    return datas
 
-    def step(index: int) -> None:
-        model, data = models[index], datas[index]
-        if from_state:
-            mujoco.mj_copyData(data, model, starts[index])  # ~10 us, open loop stays short
-        mujoco.mj_step(model, data, steps)  # the bindings release the GIL while stepping
 
-    threads = min(backend.threads, len(models))
+def _timed_calls(
+    step: Callable[[int], None], n_models: int, threads: int, seconds: float
+) -> tuple[int, float]:
+    """Call ``step`` on every model index, on ``threads`` threads, until ``seconds`` [s]
+    of wall time have passed; returns (rounds of calls, wall time [s])."""
     pool = ThreadPoolExecutor(threads) if threads > 1 else None
     calls = 0
     started = time.perf_counter()
     try:
         while True:
             if pool is None:
-                for index in range(len(models)):
+                for index in range(n_models):
                     step(index)
             else:
-                list(pool.map(step, range(len(models))))
+                list(pool.map(step, range(n_models)))
             calls += 1
             elapsed = time.perf_counter() - started
             if elapsed >= seconds:
-                return calls * steps * backend.n_worlds * backend.n_uavs / elapsed
+                return calls, elapsed
     finally:
         if pool is not None:
             pool.shutdown()
@@ -386,45 +347,6 @@ def print_training(training: dict[str, Any]) -> None:
         f"{training['wall_s']:.1f} s: {training['env_slots_per_s']:.1f} env slots/s, "
         f"{training['episodes_per_hour']:.0f} episodes/hour"
     )
-
-
-def add_bench_command(subparsers: argparse._SubParsersAction) -> None:
-    """Register ``maup-mj bench TARGET [--json] [--seconds S]``."""
-    parser = subparsers.add_parser(
-        "bench",
-        help="measure throughput (physics stack vs bare MuJoCo, ...)",
-        description="Throughput benchmarks; figures are printed, never asserted.",
-    )
-    parser.add_argument(
-        "target",
-        nargs="?",
-        default="physics",
-        choices=[*BENCHMARKS, "all"],
-        help="what to measure (default %(default)s)",
-    )
-    parser.add_argument(
-        "--seconds",
-        type=float,
-        default=3.0,
-        help="measuring time per figure and configuration in s (default %(default)s)",
-    )
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.set_defaults(func=_run_bench)
-
-
-def _run_bench(args: argparse.Namespace) -> int:
-    if not args.seconds > 0:
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
-    names = list(BENCHMARKS) if args.target == "all" else [args.target]
-    results = {}
-    for name in names:
-        run, show = _resolve(name)
-        results[name] = run(args.seconds)
-        if not args.json:
-            show(results[name])
-    if args.json:
-        print(json.dumps(results[names[0]] if len(names) == 1 else results, indent=2))
-    return 0
 
 
 if __name__ == "__main__":
