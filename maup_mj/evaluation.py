@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -16,6 +16,23 @@ from maup_mj.task import BatchedMAUPEnv, Monitor
 
 MAX_WORLDS = {"kinematic": 256, "mujoco": 8}
 """Episodes evaluated side by side (as parallel worlds) per batch, by backend."""
+
+
+@dataclass
+class _Tally:
+    """Running sums of an evaluation, over all batches and slots."""
+
+    energies: list[np.ndarray] = field(default_factory=list)
+    """Per batch, the (worlds,) energy of each episode, all UAVs [J]."""
+    kinematic: list[np.ndarray] = field(default_factory=list)
+    """Per batch, eq. 5 applied to the distances commanded, (worlds,) [J]."""
+    totals: dict[str, float] = field(default_factory=dict)
+    """Sum of every ``energy_*_j`` term of the step info [J]."""
+    monitor_sums: dict[str, float] = field(default_factory=dict)
+    monitor_count: int = 0
+    quality: dict[str, float] = field(default_factory=dict)
+    out_of_area: int = 0
+    slots_flown: float = 0.0
 
 
 def evaluate(
@@ -47,23 +64,15 @@ def evaluate(
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes = {episodes!r} must be an integer >= 1")
     batch = n_worlds or min(episodes, MAX_WORLDS.get(backend, 8))
-    scenario = config.scenario
-    energies: list[np.ndarray] = []
-    kinematic: list[np.ndarray] = []
-    totals: dict[str, float] = {}
-    monitor_sums: dict[str, float] = {}
-    monitor_count = 0
-    quality: dict[str, float] = {}
-    out_of_area = 0
-    slots_flown = 0.0
-    remaining = episodes
+    tally = _Tally()
     bar = tqdm(
-        total=episodes * scenario.n_slots,
+        total=episodes * config.scenario.n_slots,
         desc=f"eval {policy.name}",
         unit="slot",
         disable=not progress,
     )
     env = None
+    remaining = episodes
     for batch_index in range((episodes + batch - 1) // batch):
         worlds = min(batch, remaining)
         remaining -= worlds
@@ -71,36 +80,67 @@ def evaluate(
             if env is not None:
                 env.close()
             env = BatchedMAUPEnv(config, worlds, backend, backend_kwargs, monitor)
-        observations, _ = env.reset(seed=seed + batch_index)
-        policy.reset(seed + batch_index)
-        energy = np.zeros(worlds)
-        predicted = np.zeros(worlds)
-        while not env.done:
-            observations, _, _, _, _, info = env.step(policy(observations, env))
-            active = info["was_active"]
-            energy += info["energy_j"].sum(axis=1)
-            flight, hover = slot_energy_j(
-                info["distance_m"], scenario.speed_mps, scenario.slot_s, config.power
-            )
-            predicted += np.where(active, flight + hover, 0.0).sum(axis=1)
-            out_of_area += int(info["out_of_area"].sum())
-            slots_flown += float(active.sum())
-            for key, value in info.items():
-                if key.startswith("energy_") and key != "energy_j" and key.endswith("_j"):
-                    totals[key] = totals.get(key, 0.0) + float(np.sum(value))
-            _add_flight_quality(quality, info, active)
-            for key in ("vehicles_seen", "road_coverage"):
-                if key in info:
-                    monitor_sums[key] = monitor_sums.get(key, 0.0) + float(np.mean(info[key]))
-            monitor_count += 1
-            bar.update(worlds)
-        energies.append(energy)
-        kinematic.append(predicted)
+        _run_batch(env, policy, config, seed + batch_index, tally, bar)
     bar.close()
     if env is not None:
         env.close()
-    all_energy = np.concatenate(energies)
     bound = env.lower_bound_j() if env is not None else float("nan")
+    result = _summarise(tally, policy, config, backend, episodes, seed, bound)
+    if backend == "mujoco":
+        result.update(_physics_bound_entries(config, backend_kwargs, result["energy_j"]))
+    check_result(result, "evaluation result")  # no NaN / inf leaves (issue 12)
+    return result
+
+
+def _run_batch(
+    env: BatchedMAUPEnv, policy: Policy, config: MAUPConfig, seed: int, tally: _Tally, bar: Any
+) -> None:
+    """Run one batch of episodes (one per world) from ``seed`` to its end."""
+    scenario = config.scenario
+    observations, _ = env.reset(seed=seed)
+    policy.reset(seed)
+    energy = np.zeros(env.n_worlds)
+    predicted = np.zeros(env.n_worlds)
+    while not env.done:
+        observations, _, _, _, _, info = env.step(policy(observations, env))
+        active = info["was_active"]
+        energy += info["energy_j"].sum(axis=1)
+        flight, hover = slot_energy_j(
+            info["distance_m"], scenario.speed_mps, scenario.slot_s, config.power
+        )
+        predicted += np.where(active, flight + hover, 0.0).sum(axis=1)
+        _add_slot(tally, info, active)
+        bar.update(env.n_worlds)
+    tally.energies.append(energy)
+    tally.kinematic.append(predicted)
+
+
+def _add_slot(tally: _Tally, info: dict[str, Any], active: np.ndarray) -> None:
+    """Add one slot's departures, flown UAV-slots, energy terms and metrics to the tally."""
+    tally.out_of_area += int(info["out_of_area"].sum())
+    tally.slots_flown += float(active.sum())
+    for key, value in info.items():
+        if key.startswith("energy_") and key != "energy_j" and key.endswith("_j"):
+            tally.totals[key] = tally.totals.get(key, 0.0) + float(np.sum(value))
+    _add_flight_quality(tally.quality, info, active)
+    for key in ("vehicles_seen", "road_coverage"):
+        if key in info:
+            tally.monitor_sums[key] = tally.monitor_sums.get(key, 0.0) + float(np.mean(info[key]))
+    tally.monitor_count += 1
+
+
+def _summarise(
+    tally: _Tally,
+    policy: Policy,
+    config: MAUPConfig,
+    backend: str,
+    episodes: int,
+    seed: int,
+    bound: float,
+) -> dict[str, Any]:
+    """The result of :func:`evaluate` without the physics bound."""
+    scenario = config.scenario
+    all_energy = np.concatenate(tally.energies)
     result: dict[str, Any] = {
         "policy": policy.name,
         "backend": backend,
@@ -108,18 +148,18 @@ def evaluate(
         "energy_std_j": float(all_energy.std()),
         "bound_j": float(bound),
         "ratio": float(all_energy.mean() / bound),
-        "kinematic_energy_j": float(np.concatenate(kinematic).mean()),
+        "kinematic_energy_j": float(np.concatenate(tally.kinematic).mean()),
         "episodes": episodes,
-        "out_of_area": out_of_area,
-        "slots_flown": slots_flown / (episodes * scenario.n_uavs),
+        "out_of_area": tally.out_of_area,
+        "slots_flown": tally.slots_flown / (episodes * scenario.n_uavs),
         # Energy per UAV-slot actually flown over the best slot energy: unlike ``ratio`` it
         # does not drop when UAVs leave the area early (and stop spending energy).
         "ratio_per_slot": float(
             all_energy.sum()
-            / max(slots_flown, 1.0)
+            / max(tally.slots_flown, 1.0)
             / (bound / (scenario.n_uavs * scenario.n_slots))
         ),
-        "energy_terms_j": {k: v / episodes for k, v in sorted(totals.items())},
+        "energy_terms_j": {k: v / episodes for k, v in sorted(tally.totals.items())},
         "per_episode_energy_j": [float(e) for e in all_energy],
         "seed": seed,
         "settings": {
@@ -129,22 +169,26 @@ def evaluate(
             "comm": asdict(config.comm),
         },
     }
-    for key, value in monitor_sums.items():
-        result[key] = value / max(monitor_count, 1)
-    result.update(_flight_quality_summary(quality, totals, episodes))
-    if backend == "mujoco":
-        from maup_mj.physics_bound import physics_bound_j
-
-        kwargs = backend_kwargs or {}
-        physics_bound = physics_bound_j(
-            config,
-            kwargs.get("rotor_model") or DEFAULT_ROTOR_MODEL,
-            kwargs.get("waypoint_mode", "stop"),
-        )
-        result["physics_bound_j"] = physics_bound
-        result["physics_ratio"] = float(all_energy.mean() / physics_bound)
-    check_result(result, "evaluation result")  # no NaN / inf leaves (issue 12)
+    for key, value in tally.monitor_sums.items():
+        result[key] = value / max(tally.monitor_count, 1)
+    result.update(_flight_quality_summary(tally.quality, tally.totals, episodes))
     return result
+
+
+def _physics_bound_entries(
+    config: MAUPConfig, backend_kwargs: dict[str, Any] | None, energy_j: float
+) -> dict[str, float]:
+    """``physics_bound_j`` [J], the physics lower bound of the same setting, and the mean
+    episode energy ``energy_j`` [J] over it (``physics_ratio``)."""
+    from maup_mj.physics_bound import physics_bound_j
+
+    kwargs = backend_kwargs or {}
+    physics_bound = physics_bound_j(
+        config,
+        kwargs.get("rotor_model") or DEFAULT_ROTOR_MODEL,
+        kwargs.get("waypoint_mode", "stop"),
+    )
+    return {"physics_bound_j": physics_bound, "physics_ratio": float(energy_j / physics_bound)}
 
 
 def _add_flight_quality(quality: dict[str, float], info: dict, active: np.ndarray) -> None:
