@@ -225,6 +225,91 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _draw_kinds(rng: np.random.Generator, n_vehicles: int, truck_fraction: float) -> np.ndarray:
+    """(K,) vehicle class indices: ``round(truck_fraction * K)`` trucks (1) at random, cars (0)."""
+    n_trucks = round(truck_fraction * n_vehicles)
+    kind = np.zeros(n_vehicles, dtype=int)
+    kind[rng.permutation(n_vehicles)[:n_trucks]] = 1
+    return kind
+
+
+def _draw_lanes(rng: np.random.Generator, kind: np.ndarray, layout: HighwayLayout) -> np.ndarray:
+    """(K,) lane indices: trucks alternate between the two outer lanes (from a random one),
+    cars are dealt round-robin over the lanes in a random order."""
+    lane = np.empty(kind.size, dtype=int)
+    outer = np.array(layout.outer_lanes())
+    trucks = np.flatnonzero(kind == 1)
+    cars = np.flatnonzero(kind == 0)
+    lane[trucks] = outer[(np.arange(trucks.size) + rng.integers(2)) % 2]
+    lane[cars] = rng.permutation(layout.n_lanes)[np.arange(cars.size) % layout.n_lanes]
+    return lane
+
+
+def _draw_starts(
+    rng: np.random.Generator,
+    lane: np.ndarray,
+    kind: np.ndarray,
+    n_lanes: int,
+    params: TrafficParams,
+    period_m: float,
+) -> np.ndarray:
+    """(K,) unwrapped along-lane start of each vehicle [m]: each lane's vehicles in a random
+    order, bumper gaps of at least ``min_gap_m`` plus twice the surge amplitude, the spare
+    length of the wrap domain split at random, the whole lane shifted at random.
+
+    Raises:
+        ValueError: if a lane's vehicles and gaps are longer than the wrap domain.
+    """
+    lengths = np.array([c.length_m for c in VEHICLE_CLASSES])[kind]
+    gap = params.min_gap_m + 2.0 * params.surge_amplitude_m
+    start = np.zeros(lane.size)
+    for index in range(n_lanes):
+        members = rng.permutation(np.flatnonzero(lane == index))
+        if members.size == 0:
+            continue
+        spare = period_m - float(np.sum(lengths[members] + gap))
+        if spare < 0.0:
+            capacity = int(period_m // (CAR.length_m + gap)) * n_lanes
+            raise ValueError(
+                f"n_vehicles = {lane.size} does not fit on a {period_m:g} m wrap domain "
+                f"with gaps >= {gap:g} m (lane {index} needs {-spare:.1f} m more); use at "
+                f"most about {capacity} vehicles or a larger area"
+            )
+        gaps = gap + rng.dirichlet(np.ones(members.size)) * spare
+        member_lengths = lengths[members]
+        # Centre-to-centre spacing: half of this vehicle, the gap, half of the next.
+        steps = member_lengths / 2.0 + gaps + np.roll(member_lengths, -1) / 2.0
+        start[members] = rng.uniform(0.0, period_m) + np.concatenate([[0.0], np.cumsum(steps)[:-1]])
+    return start
+
+
+def _draw_lane_speeds(
+    rng: np.random.Generator, lanes_per_direction: int, params: TrafficParams
+) -> np.ndarray:
+    """(L,) lane base speeds [m/s], inside the speed range with room for the surge."""
+    speed_low, speed_high = params.speed_range_mps
+    margin = params.max_surge_speed_mps
+    # Inner lanes are the fast lanes: sort each direction's lane speeds descending.
+    return np.concatenate(
+        [
+            np.sort(rng.uniform(speed_low + margin, speed_high - margin, lanes_per_direction))[::-1]
+            for _ in range(2)
+        ]
+    )
+
+
+def _draw_colours(rng: np.random.Generator, kind: np.ndarray) -> np.ndarray:
+    """(K, 4) RGBA body colours from the truck and car palettes."""
+    n_vehicles = kind.size
+    colour = np.ones((n_vehicles, 4))
+    colour[:, :3] = np.where(
+        (kind == 1)[:, None],
+        _TRUCK_COLOURS[rng.integers(len(_TRUCK_COLOURS), size=n_vehicles)],
+        _CAR_COLOURS[rng.integers(len(_CAR_COLOURS), size=n_vehicles)],
+    )
+    return colour
+
+
 @dataclass(frozen=True, eq=False)
 class TrafficModel:
     """Seeded traffic on a :class:`HighwayLayout`; positions are analytic in time.
@@ -294,59 +379,13 @@ class TrafficModel:
         rng = np.random.default_rng(seed)
         side = float(scenario.area_side_m)
         period = side + 2.0 * params.wrap_margin_m
-        n_lanes = layout.n_lanes
-
-        n_trucks = round(params.truck_fraction * n_vehicles)
-        kind = np.zeros(n_vehicles, dtype=int)
-        kind[rng.permutation(n_vehicles)[:n_trucks]] = 1
-        lane = np.empty(n_vehicles, dtype=int)
-        outer = np.array(layout.outer_lanes())
-        trucks = np.flatnonzero(kind == 1)
-        cars = np.flatnonzero(kind == 0)
-        lane[trucks] = outer[(np.arange(trucks.size) + rng.integers(2)) % 2]
-        lane[cars] = rng.permutation(n_lanes)[np.arange(cars.size) % n_lanes]
-
-        lengths = np.array([c.length_m for c in VEHICLE_CLASSES])[kind]
-        gap = params.min_gap_m + 2.0 * params.surge_amplitude_m
-        start = np.zeros(n_vehicles)
-        for index in range(n_lanes):
-            members = rng.permutation(np.flatnonzero(lane == index))
-            if members.size == 0:
-                continue
-            spare = period - float(np.sum(lengths[members] + gap))
-            if spare < 0.0:
-                capacity = int(period // (CAR.length_m + gap)) * n_lanes
-                raise ValueError(
-                    f"n_vehicles = {n_vehicles} does not fit on a {period:g} m wrap domain "
-                    f"with gaps >= {gap:g} m (lane {index} needs {-spare:.1f} m more); use at "
-                    f"most about {capacity} vehicles or a larger area"
-                )
-            gaps = gap + rng.dirichlet(np.ones(members.size)) * spare
-            member_lengths = lengths[members]
-            # Centre-to-centre spacing: half of this vehicle, the gap, half of the next.
-            steps = member_lengths / 2.0 + gaps + np.roll(member_lengths, -1) / 2.0
-            start[members] = rng.uniform(0.0, period) + np.concatenate(
-                [[0.0], np.cumsum(steps)[:-1]]
-            )
-
-        speed_low, speed_high = params.speed_range_mps
-        margin = params.max_surge_speed_mps
-        # Inner lanes are the fast lanes: sort each direction's lane speeds descending.
-        lane_speed = np.concatenate(
-            [
-                np.sort(
-                    rng.uniform(speed_low + margin, speed_high - margin, layout.lanes_per_direction)
-                )[::-1]
-                for _ in range(2)
-            ]
-        )
+        # The draws happen in this order; changing it changes every seed's traffic.
+        kind = _draw_kinds(rng, n_vehicles, params.truck_fraction)
+        lane = _draw_lanes(rng, kind, layout)
+        start = _draw_starts(rng, lane, kind, layout.n_lanes, params, period)
+        lane_speed = _draw_lane_speeds(rng, layout.lanes_per_direction, params)
+        colour = _draw_colours(rng, kind)
         p_low, p_high = params.surge_period_range_s
-        colour = np.ones((n_vehicles, 4))
-        colour[:, :3] = np.where(
-            (kind == 1)[:, None],
-            _TRUCK_COLOURS[rng.integers(len(_TRUCK_COLOURS), size=n_vehicles)],
-            _CAR_COLOURS[rng.integers(len(_CAR_COLOURS), size=n_vehicles)],
-        )
         return cls(
             area_side_m=side,
             layout=layout,
