@@ -143,6 +143,8 @@ class KinematicFrameRenderer(FrameRenderer):
         from matplotlib.figure import Figure
 
         self.world = world
+        # Not maup_mj.reporting.new_figure: a frame needs an exact pixel size (fixed dpi, no
+        # layout engine, axes placed by hand) read back from the canvas, not a saved figure.
         dpi = 100
         self.figure = Figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.figure)
