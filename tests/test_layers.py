@@ -16,7 +16,7 @@ PACKAGE_DIRS = {"maup_mj": ROOT / "maup_mj", "maup_mj.controllers": ROOT / "cont
 
 APPLICATIONS = frozenset({
     "cli", "cli_common", "registry", "evaluation", "baselines", "demo", "reproduce",
-    "validation", "video", "bench", "bench_kinematic", "distributed", "train",
+    "validation", "video", "bench", "distributed", "train",
     "physics_report", "physics_bound", "soak",
 })  # fmt: skip
 """Second component of the application modules; every other module is core."""
