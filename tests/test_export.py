@@ -28,7 +28,8 @@ from maup_mj.train.size import (
     network_bytes,
     size_table,
 )
-from maup_mj.train.trainer import Args, untrained_checkpoint
+from maup_mj.train.train_args import Args
+from maup_mj.train.warm_start import untrained_checkpoint
 
 from maup_mj.actions import decode_actions
 from maup_mj.task import BatchedMAUPEnv

@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 import torch
 from maup_mj.train.checkpoint import load_checkpoint, save_checkpoint
-from maup_mj.train.trainer import Args, CsvLog, train
+from maup_mj.train.run_log import CsvLog
+from maup_mj.train.trainer import Args, train
 
 from maup_mj import atomic
 from maup_mj.cli import main

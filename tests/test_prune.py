@@ -25,7 +25,9 @@ from maup_mj.train.prune import (
     sparsity_report,
 )
 from maup_mj.train.size import index_bytes, layer_bytes
-from maup_mj.train.trainer import Args, train, untrained_checkpoint
+from maup_mj.train.train_args import Args
+from maup_mj.train.trainer import train
+from maup_mj.train.warm_start import untrained_checkpoint
 from torch.nn.utils import prune
 
 

@@ -18,21 +18,16 @@ from maup_mj.train.checkpoint import (
     config_from_dict,
     config_to_dict,
     load_checkpoint,
+    make_checkpoint,
     save_checkpoint,
 )
 from maup_mj.train.ddpg import DDPG
+from maup_mj.train.episodes import exploration_std
 from maup_mj.train.maddpg import MADDPG, LearnerParams
 from maup_mj.train.networks import Actor, soft_update
-from maup_mj.train.trainer import (
-    Args,
-    add_train_command,
-    exploration_std,
-    initialise_from,
-    make_checkpoint,
-    remap_input_columns,
-    train,
-    untrained_checkpoint,
-)
+from maup_mj.train.train_args import Args
+from maup_mj.train.trainer import add_train_command, train
+from maup_mj.train.warm_start import initialise_from, remap_input_columns, untrained_checkpoint
 
 from maup_mj.evaluation import evaluate
 from maup_mj.params import MAUPConfig

@@ -1,4 +1,4 @@
-"""Checkpoints of trained policies: save, load with validation, and use as a policy.
+"""Checkpoints of trained policies: build, save, load with validation, and use as a policy.
 
 A checkpoint is one ``torch.save`` file holding only tensors and plain Python values (so it
 loads with ``weights_only=True``):
@@ -57,6 +57,9 @@ from maup_mj.params import (
 from maup_mj.task import Layout, observation_layout, state_layout
 
 if TYPE_CHECKING:
+    from maup_mj.train.maddpg import MADDPG
+    from maup_mj.train.train_args import Args
+
     from maup_mj.task import BatchedMAUPEnv
 
 DISK_FULL_BYTES = 16 * 1024 * 1024
@@ -153,6 +156,59 @@ def code_version() -> dict[str, str | None]:
     except (OSError, subprocess.SubprocessError):
         git = None
     return {"maup_mj": maup_mj.__version__, "git": git or None}
+
+
+# --------------------------------------------------------------------- building one
+def make_checkpoint(
+    learner: MADDPG,
+    config: MAUPConfig,
+    env: Any,
+    args: Args,
+    *,
+    include_learner: bool = True,
+    progress: dict[str, Any] | None = None,
+    rng: np.random.Generator | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The checkpoint dict (module docstring) of a learner trained with ``args`` in ``env``.
+
+    Args:
+        include_learner: Also store the critics, targets and optimisers (for resuming,
+            fine-tuning and pruning); without them the checkpoint only deploys.
+        progress: Training counters of a run (``progress`` entry).
+        rng: Store its state and torch's, so a resumed run continues bit-exactly.
+        extra: Further entries (e.g. ``evaluation``, ``pruning``).
+    """
+    obs_layout, state_layout = env_layouts(env)
+    checkpoint: dict[str, Any] = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "algo": args.algo,
+        "td3": args.td3,
+        "hidden": learner.hidden,
+        "critic_hidden": learner.critic_hidden,
+        "n_uavs": learner.n_agents,
+        "obs_dim": learner.obs_dim,
+        "state_dim": learner.state_dim,
+        "action_dim": learner.action_dim,
+        "obs_layout": obs_layout,
+        "state_layout": state_layout,
+        "config": config_to_dict(config),
+        "backend": args.backend,
+        "backend_kwargs": args.backend_kwargs,
+        "seed": args.seed,
+        "code_version": code_version(),
+        "args": asdict(args),
+        "actor": learner.actor.state_dict(),
+    }
+    if include_learner:
+        checkpoint["learner"] = learner.state_dict()
+    if progress is not None:
+        checkpoint["progress"] = progress
+    if rng is not None:
+        checkpoint["rng"] = {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state()}
+    checkpoint.update(extra or {})
+    return checkpoint
 
 
 # --------------------------------------------------------------------- save / load

@@ -35,13 +35,24 @@ import numpy as np
 import torch
 from maup_mj.train.arguments import add_dataclass_arguments, dataclass_from_namespace
 from maup_mj.train.buffer import ReplayBuffer
-from maup_mj.train.checkpoint import checkpoint_config, load_checkpoint, save_checkpoint
+from maup_mj.train.checkpoint import (
+    checkpoint_config,
+    env_layouts,
+    load_checkpoint,
+    make_checkpoint,
+    save_checkpoint,
+)
+from maup_mj.train.episodes import eval_seed, evaluate_actor, round_seed, run_round
 from maup_mj.train.maddpg import MADDPG
 from maup_mj.train.networks import Actor
 from maup_mj.train.size import network_bytes
+from maup_mj.train.train_args import DEFAULT_WORLDS, Args, make_learner
+from maup_mj.train.warm_start import initialise_from
 from torch.nn.utils import prune
 
 from maup_mj.atomic import ensure_folder, write_csv, write_with
+from maup_mj.params import MAUPConfig
+from maup_mj.task import BatchedMAUPEnv
 
 SCHEDULES = ("oneshot", "gradual")
 SCOPES = ("layer", "global")
@@ -206,14 +217,13 @@ class PruneArgs:
         return values
 
 
-def _restore_learner(checkpoint: dict[str, Any], backend: str, env: Any) -> tuple[MADDPG, Any, Any]:
+def _restore_learner(
+    checkpoint: dict[str, Any], backend: str, env: BatchedMAUPEnv
+) -> tuple[MADDPG, MAUPConfig, Args]:
     """Learner for ``env`` (networks from the checkpoint, fresh optimisers), its config and
     env args. A checkpoint from another backend (e.g. kinematic, no velocity input) is
     adapted to ``env``'s observation the way ``train --init-from`` does it: the new input
     columns start with zero weights, which magnitude pruning removes first."""
-    from maup_mj.train.checkpoint import env_layouts
-    from maup_mj.train.trainer import Args, initialise_from, make_learner
-
     stored = dict(checkpoint.get("args") or {})
     if stored.get("backend", "kinematic") != backend:  # the default physics on a new backend
         stored.pop("rotor_model", None)
@@ -251,17 +261,6 @@ def prune_checkpoint(
     Raises:
         ValueError: fine-tuning requested but the checkpoint holds no critics.
     """
-    from maup_mj.train.trainer import (
-        DEFAULT_WORLDS,
-        eval_seed,
-        evaluate_actor,
-        make_checkpoint,
-        round_seed,
-        run_round,
-    )
-
-    from maup_mj.task import BatchedMAUPEnv
-
     backend = pargs.backend or checkpoint.get("backend", "kinematic")
     if pargs.finetune_episodes > 0 and checkpoint.get("learner") is None:
         raise ValueError(
