@@ -50,12 +50,25 @@ from maup_mj.train.train_args import DEFAULT_WORLDS, Args, make_learner
 from maup_mj.train.warm_start import initialise_from
 from torch.nn.utils import prune
 
-from maup_mj.atomic import ensure_folder, write_csv, write_with
+from maup_mj.atomic import ensure_folder
 from maup_mj.params import MAUPConfig
+from maup_mj.reporting import new_figure, save_figure, write_csv
 from maup_mj.task import BatchedMAUPEnv
 
 SCHEDULES = ("oneshot", "gradual")
 SCOPES = ("layer", "global")
+EVALUATION_KEYS = (
+    "energy_j",
+    "bound_j",
+    "ratio",
+    "ratio_per_slot",
+    "out_of_area",
+    "slots_flown",
+    "episodes",
+)
+"""Values of the pruned policy's evaluation kept in its checkpoint (``evaluation``)."""
+FINETUNE_SEED_OFFSET = 7919
+"""Added to ``--seed`` for the fine-tuning rounds' environment seeds."""
 
 
 class MemberL1Unstructured(prune.BasePruningMethod):
@@ -253,6 +266,19 @@ def _restore_learner(
     return learner, checkpoint_config(checkpoint), args
 
 
+@dataclass(frozen=True)
+class FineTuning:
+    """What the pruning schedule did.
+
+    Attributes:
+        steps: Pruning steps (1 for the one-shot schedule).
+        episodes: Fine-tuning episodes in total, counted per world.
+    """
+
+    steps: int
+    episodes: int
+
+
 def prune_checkpoint(
     checkpoint: dict[str, Any], sparsity: float, pargs: PruneArgs
 ) -> dict[str, Any]:
@@ -266,13 +292,51 @@ def prune_checkpoint(
         raise ValueError(
             "fine-tuning needs the critics: prune a checkpoint with a 'learner' entry (last.pt/best.pt)"
         )
-    config = checkpoint_config(checkpoint)
     # The run's own physics options when it fine-tunes on its training backend; the default
     # physics when a kinematic-trained policy is fine-tuned on MuJoCo.
     same_backend = backend == checkpoint.get("backend", "kinematic")
     backend_kwargs = dict(checkpoint.get("backend_kwargs") or {}) if same_backend else {}
-    env = BatchedMAUPEnv(config, pargs.worlds or DEFAULT_WORLDS[backend], backend, backend_kwargs)
+    worlds = pargs.worlds or DEFAULT_WORLDS[backend]
+    env = BatchedMAUPEnv(checkpoint_config(checkpoint), worlds, backend, backend_kwargs)
     learner, config, args = _restore_learner(checkpoint, backend, env)
+    finetuning = _prune_and_finetune(learner, env, args, sparsity, pargs)
+    report = sparsity_report(learner.actor, pargs.per_channel)
+    evaluation = evaluate_actor(
+        learner,
+        config,
+        backend,
+        pargs.eval_episodes,
+        eval_seed(pargs.seed),
+        "pruned",
+        backend_kwargs,
+    )
+    pruning = {
+        "sparsity": sparsity,
+        "measured_sparsity": report["sparsity"],
+        "schedule": pargs.schedule,
+        "steps": finetuning.steps,
+        "scope": pargs.scope,
+        "finetune_episodes": finetuning.episodes,
+        "source_checkpoint": pargs.checkpoint,
+        **{k: v for k, v in report.items() if k != "sparsity"},
+    }
+    evaluation_summary = {k: evaluation[k] for k in EVALUATION_KEYS if k in evaluation}
+    result = make_checkpoint(
+        learner,
+        config,
+        env,
+        replace(args, backend=backend),
+        extra={"pruning": pruning, "evaluation": evaluation_summary},
+    )
+    env.close()
+    return result
+
+
+def _prune_and_finetune(
+    learner: MADDPG, env: BatchedMAUPEnv, args: Args, sparsity: float, pargs: PruneArgs
+) -> FineTuning:
+    """Prune ``learner``'s actors to ``sparsity`` on the schedule of ``pargs``, fine-tuning
+    in ``env`` after each step (seeded by ``pargs.seed``); the masks end permanent."""
     torch.manual_seed(pargs.seed)
     rng = np.random.default_rng(pargs.seed)
     buffer = ReplayBuffer(
@@ -293,7 +357,7 @@ def prune_checkpoint(
                 learner,
                 buffer,
                 rng,
-                seed=round_seed(pargs.seed + 7919, round_index),
+                seed=round_seed(pargs.seed + FINETUNE_SEED_OFFSET, round_index),
                 noise_std=pargs.finetune_noise,
                 random_actions=False,
                 learn=True,
@@ -305,46 +369,7 @@ def prune_checkpoint(
             round_index += 1
     make_permanent(learner.actor)
     make_permanent(learner.actor_target)
-    report = sparsity_report(learner.actor, pargs.per_channel)
-    evaluation = evaluate_actor(
-        learner,
-        config,
-        backend,
-        pargs.eval_episodes,
-        eval_seed(pargs.seed),
-        "pruned",
-        backend_kwargs,
-    )
-    env_args = replace(args, backend=backend)
-    pruning = {
-        "sparsity": sparsity,
-        "measured_sparsity": report["sparsity"],
-        "schedule": pargs.schedule,
-        "steps": len(targets),
-        "scope": pargs.scope,
-        "finetune_episodes": rounds_per_step * len(targets) * env.n_worlds,
-        "source_checkpoint": pargs.checkpoint,
-        **{k: v for k, v in report.items() if k != "sparsity"},
-    }
-    keys = (
-        "energy_j",
-        "bound_j",
-        "ratio",
-        "ratio_per_slot",
-        "out_of_area",
-        "slots_flown",
-        "episodes",
-    )
-    evaluation_summary = {k: evaluation[k] for k in keys if k in evaluation}
-    result = make_checkpoint(
-        learner,
-        config,
-        env,
-        env_args,
-        extra={"pruning": pruning, "evaluation": evaluation_summary},
-    )
-    env.close()
-    return result
+    return FineTuning(steps=len(targets), episodes=rounds_per_step * len(targets) * env.n_worlds)
 
 
 def run_sweep(pargs: PruneArgs) -> list[dict[str, Any]]:
@@ -372,7 +397,7 @@ def run_sweep(pargs: PruneArgs) -> list[dict[str, Any]]:
                 "bytes_int8_csr": p["bytes_int8_csr"],
             }
         )
-    write_csv(out / "sweep.csv", rows, header=list(rows[0]))
+    write_csv(out / "sweep.csv", rows)
     plot_sweep(
         rows,
         out / "sweep.png",
@@ -383,27 +408,38 @@ def run_sweep(pargs: PruneArgs) -> list[dict[str, Any]]:
 
 def plot_sweep(rows: list[dict[str, Any]], path: Path, title: str = "") -> None:
     """Energy ratio and storage bytes against sparsity (two panels)."""
-    import matplotlib
+    figure, (left, right) = new_figure(1, 2, size_in=(10.0, 4.0))
+    _plot_ratio(left, rows)
+    for key, label in (
+        ("bytes_float32_dense", "float32 dense"),
+        ("bytes_int8_dense", "int8 dense"),
+        ("bytes_int8_csr", "int8 CSR"),
+    ):
+        right.plot([r["sparsity"] for r in rows], [r[key] for r in rows], "o-", label=label)
+    right.set_xlabel("sparsity of the actors")
+    right.set_ylabel("bytes per UAV actor")
+    right.set_yscale("log")
+    right.legend()
+    figure.suptitle(title)
+    save_figure(figure, path)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    sparsity = [r["sparsity"] for r in rows]
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
-    # A UAV that leaves the area stops spending energy, so its ratio means nothing: such
-    # policies are marked as failures instead of being drawn as (spuriously) low ratios.
+def _plot_ratio(axes: Any, rows: list[dict[str, Any]]) -> None:
+    """Energy / lower bound against sparsity. A UAV that leaves the area stops spending
+    energy, so its ratio means nothing: such policies are marked as failures (with the
+    count of UAVs that left) instead of being drawn as spuriously low ratios."""
     kept = [r for r in rows if r["out_of_area"] == 0]
     failed = [r for r in rows if r["out_of_area"] > 0]
-    left.plot(
+    axes.plot(
         [r["sparsity"] for r in kept],
         [r["ratio"] for r in kept],
         "o-",
         label="all UAVs stay inside",
     )
-    left.axhline(1.0, color="grey", linestyle=":", label="lower bound")
+    axes.axhline(1.0, color="grey", linestyle=":", label="lower bound")
     top = max([r["ratio"] for r in kept], default=1.0)
     if failed:
-        left.plot(
+        axes.plot(
             [r["sparsity"] for r in failed],
             [top] * len(failed),
             "rx",
@@ -411,7 +447,7 @@ def plot_sweep(rows: list[dict[str, Any]], path: Path, title: str = "") -> None:
             label="UAVs left the area (count)",
         )
     for r in failed:
-        left.annotate(
+        axes.annotate(
             str(r["out_of_area"]),
             (r["sparsity"], top),
             textcoords="offset points",
@@ -419,23 +455,9 @@ def plot_sweep(rows: list[dict[str, Any]], path: Path, title: str = "") -> None:
             ha="center",
             color="red",
         )
-    left.set_xlabel("sparsity of the actors")
-    left.set_ylabel("energy / lower bound")
-    left.legend(loc="best")
-    for key, label in (
-        ("bytes_float32_dense", "float32 dense"),
-        ("bytes_int8_dense", "int8 dense"),
-        ("bytes_int8_csr", "int8 CSR"),
-    ):
-        right.plot(sparsity, [r[key] for r in rows], "o-", label=label)
-    right.set_xlabel("sparsity of the actors")
-    right.set_ylabel("bytes per UAV actor")
-    right.set_yscale("log")
-    right.legend()
-    fig.suptitle(title)
-    fig.tight_layout()
-    write_with(path, lambda temporary: fig.savefig(temporary, dpi=120))
-    plt.close(fig)
+    axes.set_xlabel("sparsity of the actors")
+    axes.set_ylabel("energy / lower bound")
+    axes.legend(loc="best")
 
 
 # --------------------------------------------------------------------- command line
