@@ -11,17 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from maup_mj.train.c_export import export_c
 from maup_mj.train.checkpoint import build_actor, checkpoint_config, save_checkpoint
-from maup_mj.train.export import (
-    add_export_command,
-    export_c,
-    export_checkpoint,
+from maup_mj.train.export import add_export_command, export_checkpoint
+from maup_mj.train.prune import make_permanent, prune_actor
+from maup_mj.train.quantisation import (
     quantisation_error_bound,
     quantisation_error_std,
     quantise_layer,
     quantised_forward,
 )
-from maup_mj.train.prune import make_permanent, prune_actor
 from maup_mj.train.size import (
     PAPER_SIZE_RATIOS,
     fit_quadratic_with_overhead,
