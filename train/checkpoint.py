@@ -264,6 +264,14 @@ def _short_reason(error: Exception) -> str:
 
 def validate_checkpoint(checkpoint: Any) -> None:
     """Raise ValueError naming what is wrong with a checkpoint dict (see module docstring)."""
+    _check_format(checkpoint)
+    _check_required_keys(checkpoint)
+    _check_model(checkpoint)
+    build_actor(checkpoint)
+
+
+def _check_format(checkpoint: Any) -> None:
+    """A dict of this module's format, in a version this code reads."""
     if not isinstance(checkpoint, dict):
         raise ValueError(f"a checkpoint must be a dict, got {type(checkpoint).__name__}")
     if checkpoint.get("format") != CHECKPOINT_FORMAT:
@@ -275,6 +283,10 @@ def validate_checkpoint(checkpoint: Any) -> None:
         raise ValueError(
             f"checkpoint version {version!r} is not supported (1..{CHECKPOINT_VERSION})"
         )
+
+
+def _check_required_keys(checkpoint: dict[str, Any]) -> None:
+    """Every key of :data:`REQUIRED_KEYS`, of its type (a bool is no int here)."""
     for key, kind in REQUIRED_KEYS.items():
         if key not in checkpoint:
             raise ValueError(f"checkpoint lacks the key {key!r}")
@@ -282,6 +294,10 @@ def validate_checkpoint(checkpoint: Any) -> None:
             raise ValueError(
                 f"checkpoint[{key!r}] must be {kind.__name__}, got {type(checkpoint[key]).__name__}"
             )
+
+
+def _check_model(checkpoint: dict[str, Any]) -> None:
+    """A known algorithm, positive dimensions and a scenario with the stored UAV count."""
     if checkpoint["algo"] not in ALGOS:
         raise ValueError(f"checkpoint algo {checkpoint['algo']!r}; expected one of {list(ALGOS)}")
     for key in ("hidden", "n_uavs", "obs_dim", "state_dim", "action_dim"):
@@ -293,7 +309,6 @@ def validate_checkpoint(checkpoint: Any) -> None:
             f"checkpoint n_uavs = {checkpoint['n_uavs']} disagrees with its scenario "
             f"(n_uavs = {config.scenario.n_uavs})"
         )
-    build_actor(checkpoint)
 
 
 def build_actor(checkpoint: dict[str, Any]) -> Actor:
