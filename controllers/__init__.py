@@ -1,8 +1,7 @@
 """Low-level flight control: waypoint governor, cascaded PID and X mixer (numba, also plain Python)."""
 
-from .cascade import (
+from .cascade_data import (
     CascadeDiagnostics,
-    CascadedPIDController,
     CascadeMemory,
     CascadeParams,
     ControlOutput,
@@ -17,6 +16,7 @@ from .gains import (
     RateGains,
     VelocityGains,
 )
+from .pid import CascadedPIDController
 from .rotation import quaternion_to_matrix, yaw_to_quaternion
 from .vehicle import QuadrotorProperties
 

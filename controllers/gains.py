@@ -130,7 +130,7 @@ class RateGains:
 
 @dataclass(frozen=True)
 class ControllerGains:
-    """All gains and command limits of :class:`~maup_mj.controllers.cascade.CascadedPIDController`.
+    """All gains and command limits of :class:`~maup_mj.controllers.pid.CascadedPIDController`.
 
     Attributes:
         position: Position loop gains.

@@ -8,10 +8,10 @@ together with the loop over drones inside compiled code (docs/physics.md, "One s
 * the governor + cascade step is :func:`maup_mj.controllers.governor.governor_step` and
   :func:`maup_mj.controllers.cascade.cascade_step` (the loop of
   :func:`~maup_mj.controllers.cascade.governed_control_rows`),
-  taking the :class:`~maup_mj.controllers.cascade.CascadeParams`,
-  :class:`~maup_mj.controllers.cascade.CascadeMemory`,
-  :class:`~maup_mj.controllers.cascade.ReferenceSample` and
-  :class:`~maup_mj.controllers.cascade.CascadeDiagnostics` of a
+  taking the :class:`~maup_mj.controllers.cascade_data.CascadeParams`,
+  :class:`~maup_mj.controllers.cascade_data.CascadeMemory`,
+  :class:`~maup_mj.controllers.cascade_data.ReferenceSample` and
+  :class:`~maup_mj.controllers.cascade_data.CascadeDiagnostics` of a
   :class:`~maup_mj.controllers.CascadedPIDController`.
 * the momentum rotor power comes from :func:`maup_mj.rotor_power.rotor_power_kernel` (its one
   implementation), inlined into the fused loop.
@@ -67,17 +67,18 @@ def _drop_stale_kernel_cache() -> None:
     """Delete this module's numba cache when a module its kernels inline has changed.
 
     numba keys a cached kernel on its own source file only, so after an edit (or a pull) of
-    the governor, cascade, BEMT, motor or rotor power module the fused loop would keep running the old code. The
+    the governor, cascade, BEMT, motor or rotor power module the fused loop would keep running
+    the old code. The
     hash of those sources is kept next to the cache; a mismatch removes this module's entries.
     """
     import hashlib
     from pathlib import Path
 
     from maup_mj import bemt, motor, rotor_power
-    from maup_mj.controllers import cascade, governor
+    from maup_mj.controllers import cascade, cascade_data, governor
 
     digest = hashlib.sha256()
-    for module in (governor, cascade, bemt, motor, rotor_power):
+    for module in (governor, cascade, cascade_data, bemt, motor, rotor_power):
         digest.update(Path(module.__file__).read_bytes())
     cache = Path(__file__).resolve().parent / "__pycache__"
     stamp = cache / "compiled.dependencies.sha256"
@@ -206,11 +207,11 @@ class ControlRows(NamedTuple):
 
     Attributes:
         governor: :class:`~maup_mj.controllers.governor.GovernorState` rows.
-        params: :class:`~maup_mj.controllers.cascade.CascadeParams` (shared).
-        memory: :class:`~maup_mj.controllers.cascade.CascadeMemory` rows.
-        reference: :class:`~maup_mj.controllers.cascade.ReferenceSample` rows (written).
+        params: :class:`~maup_mj.controllers.cascade_data.CascadeParams` (shared).
+        memory: :class:`~maup_mj.controllers.cascade_data.CascadeMemory` rows.
+        reference: :class:`~maup_mj.controllers.cascade_data.ReferenceSample` rows (written).
         thrust_n: (n, 4) mixer thrust commands [N] (written).
-        diagnostics: :class:`~maup_mj.controllers.cascade.CascadeDiagnostics` rows.
+        diagnostics: :class:`~maup_mj.controllers.cascade_data.CascadeDiagnostics` rows.
         yaw_ref_rad: (n,) heading references [rad].
     """
 

@@ -64,9 +64,10 @@ from maup_mj.compiled import (
     PeriodState,
     SlotTotals,
 )
-from maup_mj.controllers.cascade import CascadedPIDController, rows_of
+from maup_mj.controllers.cascade_data import rows_of
 from maup_mj.controllers.gains import ControllerGains, RateGains
 from maup_mj.controllers.governor import WAYPOINT_MODES, ReferenceGovernor, governor_rows
+from maup_mj.controllers.pid import CascadedPIDController
 from maup_mj.limits import check_backend_limits
 from maup_mj.motor import MotorConstants
 from maup_mj.params import (

@@ -73,10 +73,10 @@ class SlotEnergyCurve:
 @functools.cache
 def _physics_source_hash() -> str:
     from maup_mj import bemt, compiled, motor, mujoco_backend
-    from maup_mj.controllers import cascade, governor
+    from maup_mj.controllers import cascade, cascade_data, governor
 
     digest = hashlib.sha256()
-    for module in (bemt, compiled, motor, mujoco_backend, cascade, governor):
+    for module in (bemt, compiled, motor, mujoco_backend, cascade, cascade_data, governor):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:16]
 

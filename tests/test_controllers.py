@@ -24,7 +24,8 @@ from maup_mj.controllers import (
     quaternion_to_matrix,
     yaw_to_quaternion,
 )
-from maup_mj.controllers.cascade import allocation_matrix, mix
+from maup_mj.controllers.cascade import mix
+from maup_mj.controllers.cascade_data import allocation_matrix
 from maup_mj.controllers.governor import ReferenceGovernor
 
 GRAVITY = 9.81

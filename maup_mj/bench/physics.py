@@ -228,7 +228,7 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
 
 def _controller_us(backend: Any, seconds: float) -> float:
     """Wall time of one cascaded-PID call for all the backend's drones [us] (best of runs)."""
-    from maup_mj.controllers.cascade import DroneState, ReferenceSample
+    from maup_mj.controllers import DroneState, ReferenceSample
 
     qpos, qvel = backend._state()
     state = DroneState(
