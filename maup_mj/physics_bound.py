@@ -72,11 +72,29 @@ class SlotEnergyCurve:
 
 @functools.cache
 def _physics_source_hash() -> str:
-    from maup_mj import bemt, compiled, motor, mujoco_backend
+    from maup_mj import (
+        bemt,
+        compiled,
+        motor,
+        mujoco_arguments,
+        mujoco_backend,
+        mujoco_chunks,
+        mujoco_divergence,
+        mujoco_pickling,
+        mujoco_slot,
+    )
     from maup_mj.controllers import cascade, governor
 
     digest = hashlib.sha256()
-    for module in (bemt, compiled, motor, mujoco_backend, cascade, governor):
+    physics = (bemt, compiled, motor, mujoco_backend, cascade, governor)
+    backend_parts = (
+        mujoco_arguments,
+        mujoco_chunks,
+        mujoco_divergence,
+        mujoco_pickling,
+        mujoco_slot,
+    )
+    for module in (*physics, *backend_parts):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:16]
 

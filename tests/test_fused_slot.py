@@ -14,7 +14,9 @@ from maup_mj.controllers.gains import AttitudeGains, ControllerGains
 
 from maup_mj import compiled as kernels
 from maup_mj.backend import SlotResult
-from maup_mj.mujoco_backend import EXTRA_KEYS, MujocoBackend, SimulationDivergedError
+from maup_mj.mujoco_backend import MujocoBackend
+from maup_mj.mujoco_divergence import SimulationDivergedError
+from maup_mj.mujoco_slot import EXTRA_KEYS
 from maup_mj.params import MAUPConfig
 
 TWO_UAVS = MAUPConfig()

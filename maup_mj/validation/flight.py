@@ -24,7 +24,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from maup_mj.backend import SlotResult
-from maup_mj.mujoco_backend import MujocoBackend, SlotEnergy
+from maup_mj.mujoco_backend import MujocoBackend
+from maup_mj.mujoco_slot import SlotEnergy
 
 
 @dataclass(frozen=True)
