@@ -75,6 +75,7 @@ def _physics_source_hash() -> str:
     from maup_mj import (
         bemt,
         compiled,
+        induced_velocity,
         motor,
         mujoco_arguments,
         mujoco_backend,
@@ -82,11 +83,14 @@ def _physics_source_hash() -> str:
         mujoco_divergence,
         mujoco_pickling,
         mujoco_slot,
+        propeller,
+        rotor_table,
     )
     from maup_mj.controllers import cascade, governor
 
     digest = hashlib.sha256()
     physics = (bemt, compiled, motor, mujoco_backend, cascade, governor)
+    rotor_parts = (induced_velocity, propeller, rotor_table)
     backend_parts = (
         mujoco_arguments,
         mujoco_chunks,
@@ -94,7 +98,7 @@ def _physics_source_hash() -> str:
         mujoco_pickling,
         mujoco_slot,
     )
-    for module in (*physics, *backend_parts):
+    for module in (*physics, *rotor_parts, *backend_parts):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:16]
 

@@ -1,7 +1,7 @@
 """The vehicle's propulsion unit for ``rotor_model="bemt"``: propeller table, motor, packing.
 
 One :class:`Propulsion` holds what the compiled slot loop needs to fly the blade-element
-rotor on its motor: the rotor coefficient table of the propeller (:mod:`maup_mj.bemt`), the
+rotor on its motor: the rotor coefficient table of the propeller (:mod:`maup_mj.rotor_table`), the
 packed motor + ESC constants (:mod:`maup_mj.motor`) and the static hover point. Building the
 table solves the blade-element model on a 101 x 57 grid (tens of seconds), so tables are
 cached in memory and on disk (``$MAUP_MJ_CACHE`` or ``~/.cache/maup-mj``), keyed by a hash of
@@ -23,11 +23,18 @@ from pathlib import Path
 
 import numpy as np
 
-from maup_mj import bemt
+from maup_mj import bemt, induced_velocity
+from maup_mj import propeller as propeller_module
+from maup_mj import rotor_table as table_module
 from maup_mj.bemt import TableGrid
 from maup_mj.motor import MotorConstants, MotorParams, load_motor_params, pack_motor_params
+from maup_mj.propeller import DEFAULT_PROPELLER_FILE, load_propeller
+from maup_mj.rotor_table import RotorTable, build_rotor_table
 
 _TABLE_ARRAYS = ("ct", "cq", "ch")
+
+_TABLE_SOURCES = (bemt, induced_velocity, propeller_module, table_module)
+"""Modules whose source is part of the table cache key: any solver change rebuilds the table."""
 
 
 def cache_dir() -> Path:
@@ -39,24 +46,25 @@ def cache_dir() -> Path:
 def _table_key(propeller_file: Path) -> str:
     digest = hashlib.sha256()
     digest.update(propeller_file.read_bytes())
-    digest.update(inspect.getsource(bemt).encode())  # any solver change rebuilds the table
+    for module in _TABLE_SOURCES:
+        digest.update(inspect.getsource(module).encode())
     return digest.hexdigest()[:16]
 
 
 @functools.cache
-def rotor_table(propeller_file: Path = bemt.DEFAULT_PROPELLER_FILE) -> bemt.RotorTable:
+def rotor_table(propeller_file: Path = DEFAULT_PROPELLER_FILE) -> RotorTable:
     """The default-grid rotor table of a propeller file, built once and cached on disk."""
-    propeller = bemt.load_propeller(propeller_file)
+    propeller = load_propeller(propeller_file)
     path = cache_dir() / f"rotor_table_{_table_key(Path(propeller_file))}.npz"
     if path.exists():
         try:
             with np.load(path) as stored:
                 meta = json.loads(str(stored["meta"]))
                 arrays = {name: np.ascontiguousarray(stored[name]) for name in _TABLE_ARRAYS}
-            return bemt.RotorTable(**arrays, **meta)
+            return RotorTable(**arrays, **meta)
         except (OSError, KeyError, ValueError, TypeError):
             pass  # unreadable or outdated cache: rebuild it below
-    table = bemt.build_rotor_table(propeller)
+    table = build_rotor_table(propeller)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {
         f.name: getattr(table, f.name)
@@ -85,14 +93,14 @@ class Propulsion:
         hover_thrust_n: Per-rotor thrust in hover m g / 4 [N].
     """
 
-    table: bemt.RotorTable
+    table: RotorTable
     motor: MotorParams
     air_density_kgpm3: float
     hover_thrust_n: float
 
     @classmethod
     def default(cls, air_density_kgpm3: float, hover_thrust_n: float) -> Propulsion:
-        """The vehicle's propeller (:data:`maup_mj.bemt.DEFAULT_PROPELLER_FILE`) and motor."""
+        """The vehicle's propeller (:data:`maup_mj.propeller.DEFAULT_PROPELLER_FILE`) and motor."""
         return cls(rotor_table(), load_motor_params(), air_density_kgpm3, hover_thrust_n)
 
     @property

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from maup_mj import bemt
+from maup_mj import bemt, induced_velocity, rotor_table
+from maup_mj.propeller import Propeller, load_propeller
 from maup_mj.validation import rotor_checks
 
 RHO = bemt.SEA_LEVEL_DENSITY_KGPM3
@@ -18,20 +19,22 @@ TABLE_TORQUE_ERROR_PCT = 4.5
 
 
 @pytest.fixture(scope="module")
-def propeller() -> bemt.Propeller:
-    return bemt.load_propeller()
+def propeller() -> Propeller:
+    return load_propeller()
 
 
 @pytest.fixture(scope="module")
-def hover(propeller: bemt.Propeller) -> bemt.HoverPoint:
+def hover(propeller: Propeller) -> bemt.HoverPoint:
     return bemt.hover_point(propeller, 5.0, RHO)
 
 
 @pytest.fixture(scope="module")
-def small_table(propeller: bemt.Propeller, hover: bemt.HoverPoint) -> bemt.RotorTable:
+def small_table(propeller: Propeller, hover: bemt.HoverPoint) -> rotor_table.RotorTable:
     """Default grid steps over |mu_z| <= 0.3 and mu_x <= 0.35 only, to keep the test fast."""
-    step_x = (bemt.DEFAULT_MU_X_RANGE[1] - bemt.DEFAULT_MU_X_RANGE[0]) / (bemt.DEFAULT_N_MU_X - 1)
-    return bemt.build_rotor_table(
+    step_x = (rotor_table.DEFAULT_MU_X_RANGE[1] - rotor_table.DEFAULT_MU_X_RANGE[0]) / (
+        rotor_table.DEFAULT_N_MU_X - 1
+    )
+    return rotor_table.build_rotor_table(
         propeller,
         RHO,
         reference_omega_radps=hover.omega_radps,
@@ -42,7 +45,7 @@ def small_table(propeller: bemt.Propeller, hover: bemt.HoverPoint) -> bemt.Rotor
     )
 
 
-def test_geometry_is_the_published_16_inch_two_blade_propeller(propeller: bemt.Propeller) -> None:
+def test_geometry_is_the_published_16_inch_two_blade_propeller(propeller: Propeller) -> None:
     geo = propeller.geometry
     assert geo.n_blades == 2
     assert geo.radius_m == pytest.approx(8.0 * 0.0254)
@@ -53,7 +56,7 @@ def test_geometry_is_the_published_16_inch_two_blade_propeller(propeller: bemt.P
     assert pitch_in == pytest.approx(8.0, rel=0.03)
 
 
-def test_polar_matches_its_fitted_reynolds_rows(propeller: bemt.Propeller) -> None:
+def test_polar_matches_its_fitted_reynolds_rows(propeller: Propeller) -> None:
     foil = propeller.airfoil
     cl, cd = foil.coefficients(np.radians([0.0, 5.0]), 6.0e4)
     assert cl[0] == pytest.approx(0.386, abs=0.02)  # XFLR5 Re 6e4: 0.3862 at 0 deg
@@ -104,12 +107,12 @@ def test_vortex_ring_band_gives_finite_smooth_loads(propeller, hover) -> None:
 
 def test_induced_velocity_law_is_continuous() -> None:
     xs = np.linspace(-4.0, 2.0, 2001)
-    f = np.array([bemt.axial_induced_ratio(x) for x in xs])
-    assert bemt.axial_induced_ratio(0.0) == pytest.approx(1.0)
+    f = np.array([induced_velocity.axial_induced_ratio(x) for x in xs])
+    assert induced_velocity.axial_induced_ratio(0.0) == pytest.approx(1.0)
     assert np.max(np.abs(np.diff(f))) < 0.02
     ys = np.linspace(0.0, 4.0, 801)
     for x in (-3.0, -1.5, -0.5, 0.5):
-        g = np.array([bemt.induced_velocity_ratio(x, y) for y in ys])
+        g = np.array([induced_velocity.induced_velocity_ratio(x, y) for y in ys])
         assert np.all(np.isfinite(g)) and np.max(np.abs(np.diff(g))) < 0.05
 
 

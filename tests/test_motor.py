@@ -77,7 +77,7 @@ def test_constants_have_sources_and_derived_values(params: MotorParams) -> None:
 
 def test_inertia_matches_its_stated_derivation(params: MotorParams) -> None:
     """J = the vehicle propeller's published spin inertia + half the motor mass as a ring."""
-    from maup_mj.bemt import DEFAULT_PROPELLER_FILE
+    from maup_mj.propeller import DEFAULT_PROPELLER_FILE
 
     inputs = json.loads(DEFAULT_MOTOR_FILE.read_text())["inertia_inputs"]
     value = {key: entry["value"] for key, entry in inputs.items()}

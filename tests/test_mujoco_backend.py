@@ -371,7 +371,8 @@ def test_contacts_stay_on_when_a_drone_can_collide() -> None:
 def test_bemt_hover_shaft_power_is_the_propeller_hover_point() -> None:
     """Consistency check: hovering on the bemt rotor costs the tabulated propeller's hover
     shaft power (4 x Q Omega at m g / 4), and the battery pays more than the shaft gets."""
-    from maup_mj.bemt import hover_point, load_propeller
+    from maup_mj.bemt import hover_point
+    from maup_mj.propeller import load_propeller
 
     backend = MujocoBackend(ONE_UAV, rotor_model="bemt")
     start = backend.reset(np.array([[[100.0, 100.0]]]))

@@ -406,7 +406,8 @@ def consistency_checks(models: dict[str, Any]) -> list[dict[str, Any]]:
     bemt rotor's hover shaft power = the propeller's hover point solved by the BEMT itself."""
     checks = []
     if "bemt" in models and models["bemt"]["hover_shaft_power_w"] is not None:
-        from maup_mj.bemt import hover_point, load_propeller
+        from maup_mj.bemt import hover_point
+        from maup_mj.propeller import load_propeller
 
         propulsion = _vehicle_propulsion()
         point = hover_point(load_propeller(), propulsion.hover_thrust_n)

@@ -24,8 +24,9 @@ from typing import Any
 import numpy as np
 
 from maup_mj import bemt
+from maup_mj.propeller import DATA_DIR, Propeller, load_propeller
 
-MEASURED_FILE = bemt.DATA_DIR / "apce_16x8_measured.csv"
+MEASURED_FILE = DATA_DIR / "apce_16x8_measured.csv"
 MEASURED_SOURCE = (
     "UIUC Propeller Database (Brandt, Deters, Ananda, Dantsker, Selig), APC 16x8E tests "
     "2150od (static), 2154od (4968 rpm) and 2155od (5027 rpm); maup_mj/data/apce_16x8_measured.csv"
@@ -68,7 +69,7 @@ def load_measured(path: str | Path = MEASURED_FILE) -> MeasuredPoints:
 
 
 def model_uiuc_coefficients(
-    propeller: bemt.Propeller, rpm: np.ndarray, advance_ratio: np.ndarray
+    propeller: Propeller, rpm: np.ndarray, advance_ratio: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """BEMT CT and CP in the UIUC definitions at the given rpm and J (axial flow)."""
     n_rps = np.asarray(rpm, dtype=np.float64) / 60.0
@@ -83,7 +84,7 @@ def model_uiuc_coefficients(
 
 
 def measured_coefficient_check(
-    propeller: bemt.Propeller | None = None,
+    propeller: Propeller | None = None,
     measured: MeasuredPoints | None = None,
     *,
     hover_rpm: float = 2475.0,
@@ -101,7 +102,7 @@ def measured_coefficient_check(
     Returns:
         (checks, points): the check dicts and one dict per measured point.
     """
-    propeller = bemt.load_propeller() if propeller is None else propeller
+    propeller = load_propeller() if propeller is None else propeller
     measured = load_measured() if measured is None else measured
     ct_model, cp_model = model_uiuc_coefficients(propeller, measured.rpm, measured.advance_ratio)
     static = measured.advance_ratio == 0.0
@@ -228,7 +229,7 @@ class _DynbemModels:
     pitt_peters: Any
 
 
-def _dynbem_models(propeller: bemt.Propeller, n_azimuth: int) -> _DynbemModels:
+def _dynbem_models(propeller: Propeller, n_azimuth: int) -> _DynbemModels:
     import dynbem  # optional dependency, imported only here
 
     geo = propeller.geometry
@@ -321,7 +322,7 @@ def dynbem_operating_points(hover_omega_radps: float) -> list[dict[str, Any]]:
 
 
 def dynbem_check(
-    propeller: bemt.Propeller | None = None, *, n_azimuth: int = 24
+    propeller: Propeller | None = None, *, n_azimuth: int = 24
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """BEMT against dynbem with the same geometry and polar.
 
@@ -342,8 +343,8 @@ def dynbem_check(
     Returns:
         (checks, points): check dicts and one dict per operating point and pairing.
     """
-    propeller = bemt.load_propeller() if propeller is None else propeller
-    frozen = bemt.Propeller(
+    propeller = load_propeller() if propeller is None else propeller
+    frozen = Propeller(
         geometry=propeller.geometry,
         airfoil=propeller.airfoil.at_reynolds(DYNBEM_REYNOLDS),
         kinematic_viscosity_m2ps=propeller.kinematic_viscosity_m2ps,
