@@ -15,7 +15,7 @@ mass, without MuJoCo's per-body Jacobian for ``xfrc_applied`` (about 10 % of an 
 
 Energy: after every control period the rotor thrusts (actuator force after the lag) and the
 rotor-hub velocities (velocimeters, wind removed) are fed to the rotor power model
-(:class:`~maup_mj.rotor_power.RotorPowerModel`), and the shaft power times the control period
+(:class:`~maup_mj.momentum_rotor.RotorPowerModel`), and the shaft power times the control period
 is added to the slot energy. MuJoCo evaluates sensors at the start of each physics step, so
 the sample read after ``mj_step(nstep=2)`` belongs to the middle of the 2-step control period
 (midpoint rule). Sampling after every physics step instead (``power_every_physics_step=True``)
@@ -52,6 +52,7 @@ from maup_mj.controllers.cascade import CascadedPIDController
 from maup_mj.controllers.gains import ControllerGains, RateGains
 from maup_mj.controllers.governor import ReferenceGovernor
 from maup_mj.limits import check_backend_limits
+from maup_mj.momentum_rotor import RotorPowerModel
 from maup_mj.mujoco_chunks import (
     SlotLoopArrays,
     build_physics_chunks,
@@ -71,7 +72,7 @@ from maup_mj.mujoco_slot import (
 )
 from maup_mj.params import CONTROL_HZ, MAX_ACCEL_MPS2, MAUPConfig
 from maup_mj.propulsion import Propulsion
-from maup_mj.rotor_power import RotorPowerBuffers, RotorPowerModel
+from maup_mj.rotor_power import RotorPowerBuffers
 from maup_mj.swarm_model import SwarmModel, flight_disable_flags
 
 BEMT_GAINS = ControllerGains(rate=RateGains(kp_yaw_per_s=2.0))

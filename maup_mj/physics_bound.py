@@ -76,6 +76,7 @@ def _physics_source_hash() -> str:
         bemt,
         compiled,
         induced_velocity,
+        momentum_rotor,
         motor,
         mujoco_arguments,
         mujoco_backend,
@@ -90,7 +91,7 @@ def _physics_source_hash() -> str:
 
     digest = hashlib.sha256()
     physics = (bemt, compiled, motor, mujoco_backend, cascade, governor)
-    rotor_parts = (induced_velocity, propeller, rotor_table)
+    rotor_parts = (induced_velocity, momentum_rotor, propeller, rotor_table)
     backend_parts = (
         mujoco_arguments,
         mujoco_chunks,

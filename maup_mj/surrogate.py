@@ -46,8 +46,8 @@ import numpy as np
 from maup_mj import atomic
 from maup_mj.controllers.governor import rest_to_rest_profile
 from maup_mj.energy import slot_energy_j
+from maup_mj.momentum_rotor import ROTOR_SPEED_MODES, RotorPowerModel
 from maup_mj.params import CONTROL_HZ, POWER_SETS, PowerParams, power_params
-from maup_mj.rotor_power import ROTOR_SPEED_MODES, RotorPowerModel
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Folder of the packaged calibration files."""

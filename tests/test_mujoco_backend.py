@@ -10,12 +10,12 @@ import pytest
 from maup_mj.controllers.gains import AttitudeGains, ControllerGains
 
 from maup_mj.energy import slot_energy_j
+from maup_mj.momentum_rotor import RotorPowerModel
 from maup_mj.mujoco_backend import MujocoBackend
 from maup_mj.mujoco_backend import MujocoBackend as _Backend
 from maup_mj.mujoco_divergence import SimulationDivergedError
 from maup_mj.mujoco_slot import EXTRA_KEYS
 from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig, PowerParams
-from maup_mj.rotor_power import RotorPowerModel
 from maup_mj.swarm_model import (
     build_swarm,
     contact_impossible,

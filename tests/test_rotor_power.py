@@ -1,4 +1,4 @@
-"""Per-rotor momentum-theory power (maup_mj.rotor_power) against eq. 4 and its own invariants."""
+"""Per-rotor momentum-theory power (maup_mj.momentum_rotor) against eq. 4 and its own invariants."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ import pytest
 from oracles import numpy_rotor_power as oracle
 
 from maup_mj.energy import propulsion_power_w
-from maup_mj.params import PAPER_POWER, ZENG_POWER, PowerParams, power_params
-from maup_mj.rotor_power import (
-    RotorPowerBuffers,
+from maup_mj.momentum_rotor import (
     RotorPowerModel,
     VortexRingBoundary,
     level_flight_power_w,
     level_flight_trim,
 )
+from maup_mj.params import PAPER_POWER, ZENG_POWER, PowerParams, power_params
+from maup_mj.rotor_power import RotorPowerBuffers
 
 WEIGHT_N = 20.0
 SETS = [PAPER_POWER, ZENG_POWER]

@@ -13,8 +13,8 @@ from maup_mj.controllers.governor import DEFAULT_GENTLE_DISTANCE_M, rest_to_rest
 
 from maup_mj.energy import propulsion_power_w, slot_energy_j
 from maup_mj.kinematic import KinematicBackend
+from maup_mj.momentum_rotor import RotorPowerModel, level_flight_power_w
 from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig
-from maup_mj.rotor_power import RotorPowerModel, level_flight_power_w
 from maup_mj.surrogate import (
     PROFILE_STEP_S,
     CalibratedSlotEnergy,

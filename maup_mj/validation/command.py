@@ -7,8 +7,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
 from maup_mj.params import POWER_SETS
-from maup_mj.rotor_power import ROTOR_SPEED_MODES
 
 DEFAULT_OUT = Path("reports/energy-validation")
 

@@ -29,14 +29,14 @@ from tqdm.auto import tqdm
 
 from maup_mj.controllers.gains import ControllerGains, PositionGains, VelocityGains
 from maup_mj.energy import propulsion_power_w, slot_energy_j
-from maup_mj.mujoco_backend import MujocoBackend
-from maup_mj.params import MAUPConfig, PowerParams, power_params
-from maup_mj.rotor_power import (
+from maup_mj.momentum_rotor import (
     ROTOR_SPEED_MODES,
     RotorPowerModel,
     level_flight_power_w,
     level_flight_trim,
 )
+from maup_mj.mujoco_backend import MujocoBackend
+from maup_mj.params import MAUPConfig, PowerParams, power_params
 from maup_mj.validation.flight import FlightTrace, TraceRecorder
 from maup_mj.validation.ladder import flight_backend, fly_offsets, level_flight_offsets
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from maup_mj.rotor_power import RotorPower, RotorPowerModel
+from maup_mj.momentum_rotor import RotorPower, RotorPowerModel
 
 
 def induced_velocity_mps(
