@@ -17,13 +17,13 @@ This module's model keeps the physics and calibrates what the quasi-steady view 
 2. Quasi-steady power along it: a point mass needs the thrust vector
    F = m a_along + 0.5 rho S_FP v^2 (along track) + m g (up); each of the n rotors carries
    |F| / n with its disc normal along F, so the hub sees V_perp = v F_along / |F| and
-   V_par = v m g / |F|; the per-rotor momentum-theory model of :mod:`maup_mj.rotor_power`
+   V_par = v m g / |F|; the per-rotor momentum-theory model of :mod:`maup_mj.momentum_rotor`
    gives the shaft power (in steady level flight this is eq. 4 to within 0.6 %, in hover
    P0 + Pi to 1e-5). Summed over the governor's control-period steps (midpoint rule) it gives
    E_qs(d, V, a_eff, tau).
 3. Calibration: E = P(0) tau + c_hop [d > 0] + c_scale (E_qs - P(0) tau), with c_hop [J],
    c_scale [-] and a_eff fitted to the measured per-slot energies by least squares on the
-   relative error.
+   relative error (:func:`maup_mj.surrogate_fit.fit_calibration`).
 
 The vehicle (mass, gravity, rotor count) is read from ``assets/quadrotor.xml``; the power
 set from :mod:`maup_mj.params`. Coefficients live in small JSON files under
@@ -36,7 +36,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -45,7 +45,6 @@ import numpy as np
 
 from maup_mj import atomic
 from maup_mj.controllers.governor import rest_to_rest_profile
-from maup_mj.energy import slot_energy_j
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES, RotorPowerModel
 from maup_mj.params import CONTROL_HZ, POWER_SETS, PowerParams, power_params
 
@@ -372,131 +371,6 @@ def _check_speed_and_slot(speed_mps: float, slot_s: float) -> None:
             isinstance(value, int | float | np.floating) and math.isfinite(value) and value > 0
         ):
             raise ValueError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
-
-
-# ------------------------------------------------------------------------------------ fitting
-
-
-@dataclass(frozen=True)
-class FitCase:
-    """One measured case: mean slot energy of repeated hops.
-
-    Attributes:
-        distance_m: Hop distance d [m].
-        speed_mps: Cruise speed V [m/s].
-        energy_j: Measured mean slot energy [J].
-    """
-
-    distance_m: float
-    speed_mps: float
-    energy_j: float
-
-
-def mape_pct(predicted: np.ndarray, measured: np.ndarray) -> float:
-    """Mean absolute percentage error of ``predicted`` against ``measured`` [%]."""
-    predicted, measured = np.asarray(predicted, float), np.asarray(measured, float)
-    if predicted.size == 0:
-        return float("nan")
-    return float(100.0 * np.mean(np.abs(predicted - measured) / np.abs(measured)))
-
-
-def _quasi_steady_totals(
-    cases: Sequence[FitCase], accel: float, slot_s: float, power: PowerParams, mode: str
-) -> np.ndarray:
-    totals = np.zeros(len(cases))
-    for speed in sorted({c.speed_mps for c in cases}):
-        rows = [i for i, c in enumerate(cases) if c.speed_mps == speed]
-        d = np.array([cases[i].distance_m for i in rows])
-        flight, hover = quasi_steady_slot_energy_j(d, speed, slot_s, accel, power, mode)
-        totals[rows] = flight + hover
-    return totals
-
-
-def fit_calibration(
-    cases: Sequence[FitCase],
-    *,
-    power_set: str,
-    rotor_speed_mode: str,
-    max_accel_mps2: float,
-    slot_s: float,
-    heldout_speeds_mps: Sequence[float] = (),
-    accel_factors: Sequence[float] = tuple(np.linspace(0.5, 2.0, 121)),
-    provenance: dict[str, Any] | None = None,
-) -> CalibratedSlotEnergy:
-    """Fit a_eff, c_hop and c_scale to measured slot energies (module docstring, step 3).
-
-    For each candidate a_eff = factor * a_max the two linear coefficients solve a least-squares
-    problem on the relative error; the candidate with the smallest relative residual on the
-    fitted cases wins. Cases whose speed is in ``heldout_speeds_mps`` are left out of the fit
-    and scored afterwards.
-
-    Args:
-        cases: Measured cases (d = 0 cases carry no information on the hop terms but are
-            scored).
-        power_set: Power set name of the runs.
-        rotor_speed_mode: Rotor speed mode of the runs.
-        max_accel_mps2: a_max of the runs [m/s^2].
-        slot_s: Slot duration of the runs [s].
-        heldout_speeds_mps: Speeds to hold out [m/s].
-        accel_factors: Candidate a_eff / a_max values.
-        provenance: Metadata stored with the fit.
-
-    Raises:
-        ValueError: If fewer than three fitted cases have d > 0.
-    """
-    power = power_params(power_set)
-    held = np.array([any(math.isclose(c.speed_mps, s) for s in heldout_speeds_mps) for c in cases])
-    measured = np.array([c.energy_j for c in cases])
-    hop = np.array([c.distance_m > 0.0 for c in cases])
-    train = ~held & hop
-    if train.sum() < 3:
-        raise ValueError(
-            f"need at least 3 fitted cases with d > 0, got {int(train.sum())} (held out "
-            f"speeds {list(heldout_speeds_mps)})"
-        )
-    hover_total = float(quasi_steady_power_w(0.0, 0.0, power, rotor_speed_mode)) * slot_s
-    best: tuple[float, float, np.ndarray] | None = None
-    for factor in accel_factors:
-        accel = float(factor) * max_accel_mps2
-        excess = _quasi_steady_totals(cases, accel, slot_s, power, rotor_speed_mode) - hover_total
-        design = np.column_stack([hop.astype(float), excess]) / measured[:, None]
-        target = (measured - hover_total) / measured
-        coef, *_ = np.linalg.lstsq(design[train], target[train], rcond=None)
-        residual = float(np.sum((design[train] @ coef - target[train]) ** 2))
-        if best is None or residual < best[1]:
-            best = (accel, residual, coef)
-    assert best is not None
-    accel, _, coef = best
-    model = CalibratedSlotEnergy(
-        power_set=power_set,
-        rotor_speed_mode=rotor_speed_mode,
-        max_accel_mps2=float(max_accel_mps2),
-        effective_accel_mps2=accel,
-        hop_offset_j=float(coef[0]),
-        excess_scale=float(coef[1]),
-        slot_s=float(slot_s),
-    )
-    predicted = np.zeros(len(cases))
-    for i, c in enumerate(cases):
-        flight, hover = model.energy_j(c.distance_m, c.speed_mps, slot_s)
-        predicted[i] = float(flight + hover)
-    kinematic = np.array(
-        [float(sum(slot_energy_j(c.distance_m, c.speed_mps, slot_s, power))) for c in cases]
-    )
-    # Scores on the hop cases only: d = 0 is hover, exact by construction.
-    fit_speeds = tuple(sorted({c.speed_mps for c, h in zip(cases, held, strict=True) if not h}))
-    fitted = ~held & hop
-    held = held & hop
-    return replace(
-        model,
-        fit_speeds_mps=fit_speeds,
-        fit_distances_m=tuple(sorted({c.distance_m for c in cases})),
-        heldout_speeds_mps=tuple(float(s) for s in heldout_speeds_mps),
-        fit_mape_pct=mape_pct(predicted[fitted], measured[fitted]),
-        heldout_mape_pct=mape_pct(predicted[held], measured[held]),
-        kinematic_heldout_mape_pct=mape_pct(kinematic[held], measured[held]),
-        provenance=dict(provenance or {}),
-    )
 
 
 # ------------------------------------------------------------------------------- files, API

@@ -18,10 +18,8 @@ from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig
 from maup_mj.surrogate import (
     PROFILE_STEP_S,
     CalibratedSlotEnergy,
-    FitCase,
     calibration_path,
     energy_model_backend_kwargs,
-    fit_calibration,
     load_calibrated,
     mjcf_vehicle,
     quasi_steady_power_w,
@@ -29,6 +27,7 @@ from maup_mj.surrogate import (
     read_calibrations,
     write_calibrations,
 )
+from maup_mj.surrogate_fit import FitCase, fit_calibration
 
 SURROGATE = CalibratedSlotEnergy(
     power_set="paper",

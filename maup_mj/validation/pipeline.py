@@ -16,12 +16,10 @@ import numpy as np
 from maup_mj.energy import slot_energy_j
 from maup_mj.surrogate import (
     CalibratedSlotEnergy,
-    FitCase,
-    fit_calibration,
-    mape_pct,
     quasi_steady_slot_energy_j,
     write_calibrations,
 )
+from maup_mj.surrogate_fit import FitCase, fit_calibration, mape_pct
 from maup_mj.validation.experiments import Row, ValidationData, ValidationSettings, run_experiments
 
 E1_LIMIT_PCT = 0.5
