@@ -6,12 +6,12 @@ of drone i (body, joint, sites, geoms, motors, sensors, camera) is found by that
 agent id matches it. Drone geoms have ``contype = conaffinity = 0``: drones never touch each
 other or the arena, so worlds may overlap in space and still be independent.
 
-Composition uses :class:`mujoco.MjSpec` rather than ``dm_control.mjcf``. Measured on this
-machine (64 drones): dm_control's attach builds and compiles in 1.3 s and wraps every drone in
-an extra attachment-frame body (129 bodies), and it cannot express ``world_{b}/drone_{i}/``
-prefixes at all: identifiers may not contain "/" and a nested attachment would put the free
-joint in a non-top-level body, which MuJoCo rejects. MjSpec attaches into a frame (compiled
-away, 65 bodies) with any prefix, in 0.06 s. An arena built with ``dm_control.mjcf`` (such as
+Composition uses :class:`mujoco.MjSpec` rather than ``dm_control.mjcf``. With 64 drones,
+dm_control's attach is much slower to build and compile and wraps every drone in an extra
+attachment-frame body (129 bodies), and it cannot express ``world_{b}/drone_{i}/`` prefixes
+at all: identifiers may not contain "/" and a nested attachment would put the free joint in
+a non-top-level body, which MuJoCo rejects. MjSpec attaches into a frame (compiled away, 65
+bodies) with any prefix. An arena built with ``dm_control.mjcf`` (such as
 :func:`maup_mj.scene.build_highway_arena`) is accepted and converted through its XML.
 
 The per-power-set yaw moment k_m = (P0 + Pi) / (Omega_h W), Omega_h = U_tip / R, is written
@@ -279,24 +279,7 @@ def build_swarm(
     Raises:
         ValueError: On bad counts, a bad field of view or a conflicting arena.
     """
-    _check_count("n_worlds", n_worlds)
-    _check_count("n_uavs", n_uavs)
-    if total_worlds is None:
-        total_worlds = n_worlds
-    _check_count("total_worlds", total_worlds)
-    if (
-        isinstance(first_world, bool)
-        or not isinstance(first_world, int | np.integer)
-        or not 0 <= first_world <= total_worlds - n_worlds
-    ):
-        raise ValueError(
-            f"first_world = {first_world!r} must be an int in [0, total_worlds - n_worlds = "
-            f"{total_worlds - n_worlds}]"
-        )
-    if n_worlds * n_uavs > MAX_DRONES:
-        raise ValueError(
-            f"n_worlds * n_uavs = {n_worlds * n_uavs} exceeds the limit of {MAX_DRONES} drones"
-        )
+    total_worlds = _checked_layout(n_worlds, n_uavs, first_world, total_worlds)
     if not isinstance(power, PowerParams):
         raise ValueError(f"power must be a PowerParams, got {type(power).__name__}")
     if not (np.isfinite(spacing_m) and spacing_m >= 0.0):
@@ -319,6 +302,49 @@ def build_swarm(
 
     flat = [p for row in prefixes for p in row]
     shape = (n_worlds, n_uavs)
+    indices = _drone_indices(model, flat, shape)
+    vehicle = _checked_vehicle(model, flat, yaw_moment)
+    return SwarmModel(
+        model=model,
+        spec=parent,
+        n_worlds=n_worlds,
+        n_uavs=n_uavs,
+        prefixes=prefixes,
+        vehicle=vehicle,
+        power=power,
+        **indices,
+        **_imu_indices(model, flat, shape),
+    )
+
+
+def _checked_layout(n_worlds: int, n_uavs: int, first_world: int, total_worlds: int | None) -> int:
+    """Check the world and drone counts of :func:`build_swarm`; the batch's total worlds."""
+    _check_count("n_worlds", n_worlds)
+    _check_count("n_uavs", n_uavs)
+    if total_worlds is None:
+        total_worlds = n_worlds
+    _check_count("total_worlds", total_worlds)
+    if (
+        isinstance(first_world, bool)
+        or not isinstance(first_world, int | np.integer)
+        or not 0 <= first_world <= total_worlds - n_worlds
+    ):
+        raise ValueError(
+            f"first_world = {first_world!r} must be an int in [0, total_worlds - n_worlds = "
+            f"{total_worlds - n_worlds}]"
+        )
+    if n_worlds * n_uavs > MAX_DRONES:
+        raise ValueError(
+            f"n_worlds * n_uavs = {n_worlds * n_uavs} exceeds the limit of {MAX_DRONES} drones"
+        )
+    return total_worlds
+
+
+def _drone_indices(
+    model: mujoco.MjModel, flat: list[str], shape: tuple[int, int]
+) -> dict[str, np.ndarray]:
+    """The body, joint, actuator, site, camera and rotor-sensor index fields of
+    :class:`SwarmModel` for the drones with prefixes ``flat`` (read-only, leading ``shape``)."""
     body_ids = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [p + BODY_NAME for p in flat])
     joint_ids = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, [p + JOINT_NAME for p in flat])
     if np.any(model.jnt_type[joint_ids] != mujoco.mjtJoint.mjJNT_FREE):
@@ -336,43 +362,50 @@ def build_swarm(
     velocimeters = per_rotor(mujoco.mjtObj.mjOBJ_SENSOR, rotor_velocimeter_name)
     thrust_sensors = per_rotor(mujoco.mjtObj.mjOBJ_SENSOR, motor_thrust_sensor_name)
     camera_ids = _ids(model, mujoco.mjtObj.mjOBJ_CAMERA, [p + CAMERA_NAME for p in flat])
+    rotors = (*shape, N_ROTORS)
+    return {
+        "body_ids": _readonly(body_ids.reshape(shape)),
+        "qpos_index": _readonly(qpos_index.reshape(*shape, 7)),
+        "qvel_index": _readonly(qvel_index.reshape(*shape, 6)),
+        "actuator_ids": _readonly(actuator_ids.reshape(rotors)),
+        "act_index": _readonly(act_index.reshape(rotors)),
+        "thrust_site_ids": _readonly(thrust_site_ids.reshape(rotors)),
+        "camera_ids": _readonly(camera_ids.reshape(shape)),
+        "velocimeter_index": _readonly(
+            (model.sensor_adr[velocimeters][..., None] + np.arange(3)).reshape(*rotors, 3)
+        ),
+        "thrust_sensor_index": _readonly(model.sensor_adr[thrust_sensors].reshape(rotors)),
+    }
 
-    def sensor_block(names: list[str], dim: int) -> np.ndarray:
-        ids = _ids(model, mujoco.mjtObj.mjOBJ_SENSOR, names)
-        if np.any(model.sensor_dim[ids] != dim):
-            raise ValueError(f"sensors {names[:2]}... must have dimension {dim}")
-        return model.sensor_adr[ids][..., None] + np.arange(dim)
 
-    imu = f"{IMU_SITE}_"
+def _checked_vehicle(
+    model: mujoco.MjModel, flat: list[str], yaw_moment: float
+) -> VehicleProperties:
+    """The vehicle of the first drone; every drone must equal it and carry ``yaw_moment``."""
     vehicle = read_vehicle(model, flat[0])
     for prefix in flat[1:]:
         if read_vehicle(model, prefix) != vehicle:
             raise ValueError(f"drone {prefix!r} differs from drone {flat[0]!r}")
     if not np.isclose(vehicle.yaw_moment_m, yaw_moment, rtol=1e-12):
         raise ValueError(f"k_m {vehicle.yaw_moment_m} in the model, expected {yaw_moment}")
+    return vehicle
 
-    return SwarmModel(
-        model=model,
-        spec=parent,
-        n_worlds=n_worlds,
-        n_uavs=n_uavs,
-        prefixes=prefixes,
-        vehicle=vehicle,
-        power=power,
-        body_ids=_readonly(body_ids.reshape(shape)),
-        qpos_index=_readonly(qpos_index.reshape(*shape, 7)),
-        qvel_index=_readonly(qvel_index.reshape(*shape, 6)),
-        actuator_ids=_readonly(actuator_ids.reshape(*shape, N_ROTORS)),
-        act_index=_readonly(act_index.reshape(*shape, N_ROTORS)),
-        thrust_site_ids=_readonly(thrust_site_ids.reshape(*shape, N_ROTORS)),
-        camera_ids=_readonly(camera_ids.reshape(shape)),
-        velocimeter_index=_readonly(
-            (model.sensor_adr[velocimeters][..., None] + np.arange(3)).reshape(*shape, N_ROTORS, 3)
-        ),
-        thrust_sensor_index=_readonly(model.sensor_adr[thrust_sensors].reshape(*shape, N_ROTORS)),
-        gyro_index=_readonly(sensor_block([p + imu + "gyro" for p in flat], 3).reshape(*shape, 3)),
-        accelerometer_index=_readonly(
-            sensor_block([p + imu + "accelerometer" for p in flat], 3).reshape(*shape, 3)
-        ),
-        quat_index=_readonly(sensor_block([p + imu + "quat" for p in flat], 4).reshape(*shape, 4)),
-    )
+
+def _imu_indices(
+    model: mujoco.MjModel, flat: list[str], shape: tuple[int, int]
+) -> dict[str, np.ndarray]:
+    """The IMU sensordata index fields of :class:`SwarmModel` (gyro, accelerometer, quat)."""
+
+    def sensor_block(kind: str, dim: int) -> np.ndarray:
+        names = [f"{p}{IMU_SITE}_{kind}" for p in flat]
+        ids = _ids(model, mujoco.mjtObj.mjOBJ_SENSOR, names)
+        if np.any(model.sensor_dim[ids] != dim):
+            raise ValueError(f"sensors {names[:2]}... must have dimension {dim}")
+        block = model.sensor_adr[ids][..., None] + np.arange(dim)
+        return _readonly(block.reshape(*shape, dim))
+
+    return {
+        "gyro_index": sensor_block("gyro", 3),
+        "accelerometer_index": sensor_block("accelerometer", 3),
+        "quat_index": sensor_block("quat", 4),
+    }
