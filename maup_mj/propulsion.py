@@ -1,8 +1,9 @@
 """The vehicle's propulsion unit for ``rotor_model="bemt"``: propeller table, motor, packing.
 
 One :class:`Propulsion` holds what the compiled slot loop needs to fly the blade-element
-rotor on its motor: the rotor coefficient table of the propeller (:mod:`maup_mj.rotor_table`), the
-packed motor + ESC constants (:mod:`maup_mj.motor`) and the static hover point. Building the
+rotor on its motor: the rotor coefficient table of the propeller
+(:mod:`maup_mj.rotor_table`), the packed motor + ESC constants (:mod:`maup_mj.motor`) and the
+static hover point. Building the
 table solves the blade-element model on a 101 x 57 grid (tens of seconds), so tables are
 cached in memory and on disk (``$MAUP_MJ_CACHE`` or ``~/.cache/maup-mj``), keyed by a hash of
 the propeller file, the grid and the solver version; the disk copy is written to a temporary
