@@ -72,11 +72,34 @@ class SlotEnergyCurve:
 
 @functools.cache
 def _physics_source_hash() -> str:
-    from maup_mj import bemt, compiled, motor, mujoco_backend
+    from maup_mj import (
+        bemt,
+        compiled,
+        induced_velocity,
+        momentum_rotor,
+        motor,
+        mujoco_arguments,
+        mujoco_backend,
+        mujoco_chunks,
+        mujoco_divergence,
+        mujoco_pickling,
+        mujoco_slot,
+        propeller,
+        rotor_table,
+    )
     from maup_mj.controllers import cascade, cascade_data, governor
 
     digest = hashlib.sha256()
-    for module in (bemt, compiled, motor, mujoco_backend, cascade, cascade_data, governor):
+    physics = (bemt, compiled, motor, mujoco_backend, cascade, cascade_data, governor)
+    rotor_parts = (induced_velocity, momentum_rotor, propeller, rotor_table)
+    backend_parts = (
+        mujoco_arguments,
+        mujoco_chunks,
+        mujoco_divergence,
+        mujoco_pickling,
+        mujoco_slot,
+    )
+    for module in (*physics, *rotor_parts, *backend_parts):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:16]
 

@@ -9,13 +9,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from maup_mj.energy import slot_energy_j
-from maup_mj.surrogate import (
-    CalibratedSlotEnergy,
-    FitCase,
-    fit_calibration,
-    mape_pct,
-    quasi_steady_slot_energy_j,
-)
+from maup_mj.surrogate import CalibratedSlotEnergy, quasi_steady_slot_energy_j
+from maup_mj.surrogate_fit import FitCase, fit_calibration, mape_pct
 from maup_mj.validation.experiments import ValidationData
 from maup_mj.validation.rows import Row
 
