@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from maup_mj.energy import propulsion_power_w, slot_energy_j
-from maup_mj.params import PowerParams
 from maup_mj.momentum_rotor import RotorPowerModel, level_flight_power_w, level_flight_trim
+from maup_mj.params import PowerParams
 from maup_mj.validation.flight import FlightTrace, TraceRecorder
 from maup_mj.validation.ladder import fly_offsets, level_flight_offsets
 from maup_mj.validation.rows import Row

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from maup_mj.controllers.gains import ControllerGains, PositionGains, VelocityGains
+from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
 from maup_mj.mujoco_backend import MujocoBackend
 from maup_mj.params import MAUPConfig, PowerParams, power_params
-from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
 from maup_mj.validation.ladder import flight_backend
 
 
