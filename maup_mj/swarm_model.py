@@ -215,7 +215,10 @@ def flight_disable_flags(model: mujoco.MjModel, *, rotor_forces_applied: bool) -
       cost time per step all the same;
     * sensors and actuation, when ``rotor_forces_applied``: the rotor model computes its
       forces itself and writes them to ``qfrc_applied`` (the bemt rotor), so the motor
-      actuators stay at zero and nothing reads the thrust and hub-velocity sensors.
+      actuators stay at zero and nothing reads the thrust and hub-velocity sensors;
+    * passive forces (springs and dampers), when :func:`no_passive_forces` holds: MuJoCo would
+      only add zeros (the fuselage drag is applied by the slot loop, not by MuJoCo's fluid
+      model).
 
     Each bit leaves the trajectory bit-identical (tests/test_mujoco_backend.py); what each
     saves per step is measured by ``maup-mj bench physics`` (bare mj_step as compiled and
@@ -241,7 +244,27 @@ def flight_disable_flags(model: mujoco.MjModel, *, rotor_forces_applied: bool) -
         flags |= int(bits.mjDSBL_CONTACT) | int(bits.mjDSBL_CONSTRAINT)
     if rotor_forces_applied:
         flags |= int(bits.mjDSBL_SENSOR) | int(bits.mjDSBL_ACTUATION)
+    if no_passive_forces(model):
+        flags |= int(bits.mjDSBL_SPRING) | int(bits.mjDSBL_DAMPER)
     return flags
+
+
+def no_passive_forces(model: mujoco.MjModel) -> bool:
+    """True when MuJoCo's passive forces of ``model`` are zero in every state.
+
+    No joint or tendon stiffness or damping, no gravity compensation, no flexes and no fluid
+    forces (zero medium density and viscosity).
+    """
+    return (
+        not np.any(model.jnt_stiffness)
+        and not np.any(model.dof_damping)
+        and not np.any(model.tendon_stiffness)
+        and not np.any(model.tendon_damping)
+        and not np.any(model.body_gravcomp)
+        and model.nflex == 0
+        and model.opt.density == 0.0
+        and model.opt.viscosity == 0.0
+    )
 
 
 def build_swarm(

@@ -345,7 +345,12 @@ def test_skipping_unused_mujoco_stages_changes_nothing(rotor_model: str) -> None
         ]
         runs.append((flags, results, np.array(backend.data.qpos), np.array(backend.data.qvel)))
     (skipped, fast, qpos_a, qvel_a), (full, slow, qpos_b, qvel_b) = runs
-    always = int(bits.mjDSBL_CONTACT) | int(bits.mjDSBL_CONSTRAINT)
+    always = (
+        int(bits.mjDSBL_CONTACT)
+        | int(bits.mjDSBL_CONSTRAINT)
+        | int(bits.mjDSBL_SPRING)
+        | int(bits.mjDSBL_DAMPER)
+    )
     rotor = int(bits.mjDSBL_SENSOR) | int(bits.mjDSBL_ACTUATION)
     assert skipped & always == always and full & always == 0
     assert bool(skipped & rotor) == (rotor_model == "bemt")
@@ -366,6 +371,18 @@ def test_contacts_stay_on_when_a_drone_can_collide() -> None:
     flags = flight_disable_flags(model, rotor_forces_applied=True)
     assert not flags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     assert flags & int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+
+def test_passive_forces_stay_on_when_the_model_has_damping_or_a_medium() -> None:
+    bits = mujoco.mjtDisableBit
+    passive = int(bits.mjDSBL_SPRING) | int(bits.mjDSBL_DAMPER)
+    model = build_swarm(1, 1, PAPER_POWER).model
+    assert flight_disable_flags(model, rotor_forces_applied=True) & passive == passive
+    model.dof_damping[3] = 1e-4
+    assert flight_disable_flags(model, rotor_forces_applied=True) & passive == 0
+    model = build_swarm(1, 1, PAPER_POWER).model
+    model.opt.density = 1.2  # MuJoCo's fluid model would now act on the drone
+    assert flight_disable_flags(model, rotor_forces_applied=True) & passive == 0
 
 
 def test_bemt_hover_shaft_power_is_the_propeller_hover_point() -> None:
