@@ -281,9 +281,9 @@ class MujocoBackend(PicklableBackend):
             RuntimeError: If MuJoCo's C library cannot be located.
             ValueError: If the vehicle does not have 4 rotors (the mixer is written for 4).
         """
-        from maup_mj import compiled as kernels
+        from maup_mj.mj_step_call import mj_step_address
 
-        self._mj_step_address = kernels.mj_step_address()
+        self._mj_step_address = mj_step_address()
         if self.vehicle.n_rotors != 4:
             raise ValueError(
                 f"the compiled controller and mixer need 4 rotors, the vehicle has "

@@ -22,7 +22,10 @@ import mujoco
 import numpy as np
 
 from maup_mj.bemt import TableGrid
-from maup_mj.compiled import (
+from maup_mj.controllers.cascade_data import rows_of
+from maup_mj.controllers.governor import GovernorState, governor_rows
+from maup_mj.controllers.pid import CascadedPIDController
+from maup_mj.fused_state import (
     BemtRotors,
     ControlRows,
     DroneIndex,
@@ -31,9 +34,6 @@ from maup_mj.compiled import (
     PeriodState,
     SlotTotals,
 )
-from maup_mj.controllers.cascade_data import rows_of
-from maup_mj.controllers.governor import GovernorState, governor_rows
-from maup_mj.controllers.pid import CascadedPIDController
 from maup_mj.motor import MotorConstants
 from maup_mj.params import MAUPConfig
 from maup_mj.propulsion import Propulsion
@@ -213,9 +213,9 @@ class SlotLoopArrays(NamedTuple):
         thrust_command: (N, 4) rotor thrust commands [N].
         yaw_ref: (N,) yaw references [rad].
         power: The momentum rotor power buffers.
-        rotor_constants: Leading fields of :class:`~maup_mj.compiled.BemtRotors`, shared by
+        rotor_constants: Leading fields of :class:`~maup_mj.fused_state.BemtRotors`, shared by
             every chunk (:func:`rotor_constants`, rotor positions [m] and yaw signs).
-        rotor_state: The (N, ...) fields of :class:`~maup_mj.compiled.BemtRotors` that follow:
+        rotor_state: The (N, ...) fields of :class:`~maup_mj.fused_state.BemtRotors` that follow:
             rotor speeds and commands [rad/s], electrical and shaft energy [J], electrical
             power [W].
         totals: The slot accumulators.
@@ -251,7 +251,7 @@ def fused_chunk(chunk: PhysicsChunk, arrays: SlotLoopArrays) -> FusedChunk:
 
 
 def rotor_constants(propulsion: Propulsion | None) -> tuple:
-    """Leading fields of :class:`~maup_mj.compiled.BemtRotors`: rotor table, grid, motor.
+    """Leading fields of :class:`~maup_mj.fused_state.BemtRotors`: rotor table, grid, motor.
 
     Without a propulsion unit (the momentum rotor models) they are placeholders of the same
     types, which the slot loop never reads.

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from maup_mj.compiled import SLOT_OK, SLOT_TILTED
+from maup_mj.fused_state import SLOT_OK, SLOT_TILTED
 from maup_mj.mujoco_chunks import FusedChunk, PhysicsChunk
 from maup_mj.swarm_model import drone_prefix
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from maup_mj import compiled as kernels
 from maup_mj.backend import SlotResult
-from maup_mj.compiled import SlotTotals
+from maup_mj.fused_state import SlotTotals
 from maup_mj.mujoco_chunks import FusedChunk
 from maup_mj.rotor_power import RotorPowerBuffers
 
@@ -136,7 +136,7 @@ class SlotAccounts:
     """The slot loop's per-drone accumulators (the fused chunks hold views of their rows).
 
     Attributes:
-        totals: Energies, peaks and times of the slot (:class:`~maup_mj.compiled.SlotTotals`).
+        totals: Energies, peaks and times of the slot (:class:`~maup_mj.fused_state.SlotTotals`).
         electrical_j: (N,) battery energy of the bemt rotors [J].
         shaft_j: (N,) shaft energy of the bemt rotors [J].
         momentum: The momentum rotor power buffers (energy and vortex-ring time).

@@ -74,7 +74,9 @@ class SlotEnergyCurve:
 def _physics_source_hash() -> str:
     from maup_mj import (
         bemt,
+        bemt_step,
         compiled,
+        fused_state,
         induced_velocity,
         momentum_rotor,
         motor,
@@ -85,12 +87,14 @@ def _physics_source_hash() -> str:
         mujoco_pickling,
         mujoco_slot,
         propeller,
+        rotor_power,
         rotor_table,
     )
     from maup_mj.controllers import cascade, cascade_data, governor
 
     digest = hashlib.sha256()
-    physics = (bemt, compiled, motor, mujoco_backend, cascade, cascade_data, governor)
+    physics = (bemt, bemt_step, compiled, fused_state, motor, mujoco_backend, rotor_power)
+    controllers = (cascade, cascade_data, governor)
     rotor_parts = (induced_velocity, momentum_rotor, propeller, rotor_table)
     backend_parts = (
         mujoco_arguments,
@@ -99,7 +103,7 @@ def _physics_source_hash() -> str:
         mujoco_pickling,
         mujoco_slot,
     )
-    for module in (*physics, *rotor_parts, *backend_parts):
+    for module in (*physics, *controllers, *rotor_parts, *backend_parts):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()[:16]
 

@@ -13,6 +13,7 @@ import pytest
 from maup_mj.controllers.gains import AttitudeGains, ControllerGains
 
 from maup_mj import compiled as kernels
+from maup_mj import mj_step_call
 from maup_mj.backend import SlotResult
 from maup_mj.mujoco_backend import MujocoBackend
 from maup_mj.mujoco_divergence import SimulationDivergedError
@@ -261,6 +262,6 @@ def test_mj_step_address_is_the_bindings_mj_step() -> None:
         data.ctrl[:] = 5.0
     for _ in range(10):
         mujoco.mj_step(model, datas[0])
-        kernels.call_mj_step(kernels.mj_step_address(), model._address, datas[1]._address)
+        mj_step_call.call_mj_step(mj_step_call.mj_step_address(), model._address, datas[1]._address)
     for field in ("qpos", "qvel", "act", "qacc", "sensordata"):
         np.testing.assert_array_equal(getattr(datas[0], field), getattr(datas[1], field))

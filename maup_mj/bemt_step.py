@@ -1,0 +1,169 @@
+"""One physics step of the blade-element rotors on their motors, as MuJoCo forces.
+
+The rotor model "bemt" of the fused slot loop (:func:`maup_mj.compiled.fused_slot_kernel`):
+rotor loads from the rotor table at the inflow each hub measures, one motor + ESC step, and the
+resulting forces and torques written to the free joint's ``qfrc_applied``. Inlined into the
+fused loop (numba IR level).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from maup_mj.bemt import TableGrid, rotor_loads_from_table
+from maup_mj.controllers.cascade import cross as _cross
+from maup_mj.controllers.cascade import quaternion_rows as _quaternion_to_rows
+from maup_mj.controllers.cascade import rotate as _rotate
+from maup_mj.controllers.cascade import rotate_transposed as _rotate_transposed
+from maup_mj.fused_state import N_ROTORS as _N_ROTORS
+from maup_mj.fused_state import BemtRotors, DroneIndex, MjArrays, PeriodState, SlotTotals
+from maup_mj.motor import motor_step
+
+# error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
+_jit_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+
+@_jit_inline
+def speed_for_thrust(
+    tables: tuple,
+    grid: TableGrid,
+    thrust_command_n: float,
+    omega_radps: float,
+    thrust_n: float,
+    v_perp_mps: float,
+    v_par_mps: float,
+    floor_per_speed_sq: float,
+) -> float:
+    """Rotor speed [rad/s] for a commanded thrust at the rotor's current inflow.
+
+    One Newton step in log space from the current speed: T ~ Omega^n locally, with the
+    exponent n measured by a second table lookup 1 % faster (at a fixed inflow velocity n is
+    not 2, since the inflow ratios change with Omega; assuming 2 makes the command overshoot
+    and the motors chatter at high speed).
+    """
+    if not thrust_command_n > 0.0:
+        return 0.0
+    if not (omega_radps > 1.0 and thrust_n > floor_per_speed_sq * omega_radps * omega_radps):
+        return math.sqrt(thrust_command_n / floor_per_speed_sq)
+    faster, _, _ = rotor_loads_from_table(
+        tables[0], tables[1], tables[2], grid.mu_z_min, grid.mu_z_step,
+        grid.mu_x_min, grid.mu_x_step, 1.01 * omega_radps, v_perp_mps, v_par_mps,
+        grid.air_density, grid.radius,
+    )  # fmt: skip
+    exponent = math.log(max(faster, 1e-9) / thrust_n) / math.log(1.01)
+    exponent = min(max(exponent, 1.0), 4.0)
+    return omega_radps * (thrust_command_n / thrust_n) ** (1.0 / exponent)
+
+
+@_jit_inline
+def bemt_physics_step(
+    dt_s: float,
+    command: bool,
+    read_state: bool,
+    thrust_command: np.ndarray,
+    wind: np.ndarray,
+    index: DroneIndex,
+    mj_arrays: MjArrays,
+    rotor: BemtRotors,
+    held: PeriodState,
+    totals: SlotTotals,
+) -> None:
+    """Rotor loads from the table and the motors' speed over one physics step, as forces.
+
+    For every drone: the hub air velocity of each rotor from qvel (rigid-body kinematics, wind
+    removed), thrust, torque and H-force from the rotor table at the rotor's speed, one motor +
+    ESC step towards the commanded speed; the thrusts and H-forces (world frame) and their
+    moments plus the motors' reaction torques (body frame) are written to the free joint's
+    ``qfrc_applied`` together with the held fuselage drag. Electrical and shaft energy and
+    the axial power are accumulated.
+
+    With ``command`` the mixer's thrusts ``thrust_command`` (n, 4) [N] become rotor speed
+    commands: at the rotor's current inflow ratio, thrust scales as Omega^2, so
+    Omega_cmd = Omega sqrt(T_cmd / T(Omega)) (one fixed-point step of the table inverse; the
+    ESC and the outer loops absorb the rest). ``read_state`` re-reads qpos and qvel (False
+    right after a control period start, which has just read them).
+    """
+    # Every array is taken out of its named tuple once, here: an array read from a tuple
+    # inside the loops costs a reference count increment and decrement per access.
+    qpos, qvel, _, qfrc, _ = mj_arrays
+    tables, grid, motor = rotor.tables, rotor.grid, rotor.motor
+    ct_table, cq_table, ch_table = tables
+    positions, yaw_signs = rotor.positions_m, rotor.yaw_signs
+    omega, omega_cmd = rotor.speed_radps, rotor.command_radps
+    electrical_j, shaft_j, electrical_w = rotor.electrical_j, rotor.shaft_j, rotor.electrical_w
+    held_qpos, held_qvel, drag_n, in_flight = held.qpos, held.qvel, held.drag_n, held.in_flight
+    index_qpos, index_qvel, index_force = index.qpos, index.qvel, index.force
+    axial_j, flight_j, peak_power_w = totals.axial, totals.flight, totals.peak_power_w
+    mu_z_min, mu_z_step = grid.mu_z_min, grid.mu_z_step
+    mu_x_min, mu_x_step = grid.mu_x_min, grid.mu_x_step
+    radius = grid.radius
+    rho = grid.air_density
+    inertia = motor.inertia
+    floor_ct = 0.25 * grid.hover_ct * rho * math.pi * radius**4  # T / Omega^2 floor
+    for i in range(index_qpos.shape[0]):
+        if read_state:
+            for c in range(7):
+                held_qpos[i, c] = qpos[index_qpos[i, c]]
+            for c in range(6):
+                held_qvel[i, c] = qvel[index_qvel[i, c]]
+        rows = _quaternion_to_rows(
+            held_qpos[i, 3], held_qpos[i, 4], held_qpos[i, 5], held_qpos[i, 6]
+        )
+        wind_body = _rotate_transposed(rows, (wind[0], wind[1], wind[2]))
+        # Hub air velocity (body frame): body velocity + omega x r_hub - wind.
+        v_body = _rotate_transposed(rows, (held_qvel[i, 0], held_qvel[i, 1], held_qvel[i, 2]))
+        body_rate = (held_qvel[i, 3], held_qvel[i, 4], held_qvel[i, 5])
+        force = (0.0, 0.0, 0.0)
+        torque = (0.0, 0.0, 0.0)
+        power_in = 0.0
+        power_shaft = 0.0
+        for r in range(_N_ROTORS):
+            r_pos = (positions[r, 0], positions[r, 1], positions[r, 2])
+            spin = _cross(body_rate, r_pos)
+            hub = (
+                v_body[0] + spin[0] - wind_body[0],
+                v_body[1] + spin[1] - wind_body[1],
+                v_body[2] + spin[2] - wind_body[2],
+            )
+            v_par = math.hypot(hub[0], hub[1])
+            w = omega[i, r]
+            thrust, q_aero, h_force = rotor_loads_from_table(
+                ct_table, cq_table, ch_table, mu_z_min, mu_z_step,
+                mu_x_min, mu_x_step, w, hub[2], v_par, rho, radius,
+            )  # fmt: skip
+            if command:
+                omega_cmd[i, r] = speed_for_thrust(
+                    tables, grid, thrust_command[i, r], w, thrust, hub[2], v_par, floor_ct
+                )
+            w_new, _, _, _, p_el = motor_step(w, omega_cmd[i, r], q_aero, dt_s, motor)
+            # Reaction on the airframe: aerodynamic torque plus the torque that spun the
+            # rotor up (J dOmega/dt), i.e. the motor's electromagnetic torque net of friction.
+            q_motor = q_aero + inertia * (w_new - w) / dt_s
+            omega[i, r] = w_new
+            if v_par > 1e-9:
+                hx, hy = -h_force * hub[0] / v_par, -h_force * hub[1] / v_par
+            else:
+                hx, hy = 0.0, 0.0
+            f = (hx, hy, thrust)
+            moment = _cross(r_pos, f)
+            force = (force[0] + f[0], force[1] + f[1], force[2] + f[2])
+            torque = (
+                torque[0] + moment[0],
+                torque[1] + moment[1],
+                torque[2] + moment[2] + yaw_signs[r] * q_motor,
+            )
+            power_in += p_el
+            power_shaft += q_aero * w
+            axial_j[i, r] += thrust * hub[2] * dt_s
+        force_world = _rotate(rows, force)
+        for c in range(3):
+            qfrc[index_force[i, c]] = drag_n[i, c] + force_world[c]
+            qfrc[index_qvel[i, 3 + c]] = torque[c]
+        electrical_j[i] += power_in * dt_s
+        shaft_j[i] += power_shaft * dt_s
+        electrical_w[i] = power_in
+        flight_j[i] += power_in * dt_s * in_flight[i]
+        peak_power_w[i] = max(peak_power_w[i], power_in)
