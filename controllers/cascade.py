@@ -281,6 +281,8 @@ def _rate_pid_axis(
     return params.kp_rate[k] * rate_err + integral - params.kd_rate_per_dt[k] * omega_dot
 
 
+# A numba kernel of the hot path (per drone, per control period): the whole cascade in one
+# compiled unit.
 @_jit
 def cascade_step(
     params: CascadeParams,

@@ -242,8 +242,10 @@ def _stops_within(
     return speed <= 1.01 * max_accel * step_s and d <= speed * step_s + 1e-9
 
 
+# A numba kernel of the hot path (per drone, per control period): its branches are the
+# governor's cases, kept in one function so that numba compiles it as one unit.
 @_jit
-def governor_step(
+def governor_step(  # noqa: C901
     state: GovernorState,
     i: int,
     t_s: float,

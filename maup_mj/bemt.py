@@ -142,8 +142,9 @@ def _annulus_loads(
 
 
 # numba kernel, kept whole: the bracket search and the Illinois iteration share their state.
+# A numba kernel (the BEMT solve of one annulus): kept whole, as one compiled unit.
 @numba.njit(cache=True, nogil=True)
-def _solve_annulus(
+def _solve_annulus(  # noqa: C901
     w_guess: float,
     r: float,
     dr: float,

@@ -58,6 +58,8 @@ def speed_for_thrust(
     return omega_radps * (thrust_command_n / thrust_n) ** (1.0 / exponent)
 
 
+# Inlined into the fused loop every physics step: kept whole so that its arrays are unpacked
+# once per call (see the comment in the body).
 @_jit_inline
 def bemt_physics_step(
     dt_s: float,

@@ -173,8 +173,10 @@ def _wind_in_body(qpos: np.ndarray, i: int, wind: np.ndarray) -> tuple:
     )
 
 
+# Inlined into the fused loop: one pass over the drones per control period, kept whole so
+# that the arrays are unpacked once (see bemt_step.bemt_physics_step).
 @_jit_inline
-def _start_control_period(
+def _start_control_period(  # noqa: C901
     step: int,
     t_s: float,
     period_s: float,
@@ -346,8 +348,9 @@ def _check_indices(index: np.ndarray, rows: int, size: int) -> None:
             raise ValueError("a DroneIndex field holds an index outside its MjData array")
 
 
+# Inlined into the fused loop: one flat list of shape checks (each a branch to its error).
 @_jit_inline
-def _check_slot_arrays(
+def _check_slot_arrays(  # noqa: C901
     index: DroneIndex,
     mj_arrays: MjArrays,
     controller: ControlRows,
@@ -415,6 +418,7 @@ def _check_slot_arrays(
         raise ValueError("steps_per_sample must divide steps_per_control (both >= 1)")
 
 
+# The fused loop itself: one compiled call per chunk and segment (see the comment above).
 @_jit
 def fused_slot_kernel(
     mj_step_function: int,

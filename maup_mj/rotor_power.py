@@ -137,8 +137,10 @@ def solve_induced_from_guess(
 
 
 # numba kernel, kept whole: the compiled slot loop inlines it, one pass over the rotors.
+# A numba kernel of the hot path (all rotors of a chunk per sample), kept whole so that
+# it compiles and inlines as one unit.
 @_jit
-def rotor_power_kernel(
+def rotor_power_kernel(  # noqa: C901
     rp: MomentumRotorConstants,
     thrust: np.ndarray,
     v_perp: np.ndarray,
