@@ -70,7 +70,7 @@ from maup_mj.mujoco_slot import (
     slot_result,
     waypoint_outcome,
 )
-from maup_mj.params import CONTROL_HZ, MAX_ACCEL_MPS2, MAUPConfig
+from maup_mj.params import CONTROL_HZ, MAX_ACCEL_MPS2, PHYSICS, MAUPConfig
 from maup_mj.propulsion import Propulsion
 from maup_mj.rotor_power import RotorPowerBuffers
 from maup_mj.swarm_model import SwarmModel, flight_disable_flags
@@ -85,12 +85,6 @@ not; 2 /s keeps a factor of about 2 from the edge."""
 
 DEFAULT_DRONES_PER_MODEL = 8
 """Drones per physics chunk (the fastest size measured, see :mod:`maup_mj.mujoco_chunks`)."""
-
-INDUCED_NEWTON_STEPS = 1
-"""Newton steps per power sample, warm-started from the previous sample's induced velocity.
-The hub inflow changes little in one control period, so one quadratically converging step
-tracks the root: over a 40 m hop the slot energy differs from 8 steps by 3e-6 relative, and
-tests/test_mujoco_backend.py checks the result against a cold 50-step solve."""
 
 
 class MujocoBackend(PicklableBackend):
@@ -233,7 +227,7 @@ class MujocoBackend(PicklableBackend):
             hover_thrust_n=vehicle.hover_thrust_n,
             n_rotors=vehicle.n_rotors,
             rotor_speed_mode=self.rotor_speed_mode,
-            newton_steps=INDUCED_NEWTON_STEPS,
+            newton_steps=PHYSICS.induced_newton_steps,
         )
 
     def _build_control(self, gains: ControllerGains, waypoint_mode: str) -> None:

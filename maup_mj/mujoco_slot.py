@@ -19,10 +19,8 @@ from maup_mj import compiled as kernels
 from maup_mj.backend import SlotResult
 from maup_mj.fused_state import SlotTotals
 from maup_mj.mujoco_chunks import FusedChunk
+from maup_mj.params import PHYSICS
 from maup_mj.rotor_power import RotorPowerBuffers
-
-WAYPOINT_TOLERANCE_M = 0.5
-"""A waypoint counts as reached when the drone ends the slot within this distance [m]."""
 
 EXTRA_KEYS: tuple[str, ...] = (
     "energy_induced_j",
@@ -244,7 +242,7 @@ def waypoint_outcome(
     tracking = np.linalg.norm(end_position - goal, axis=1)
     t_end = t0 + tau
     arrived = arrival_s <= t_end + 1e-9
-    reached = tracking <= WAYPOINT_TOLERANCE_M
+    reached = tracking <= PHYSICS.waypoint_tolerance_m
     if not through:
         reached = arrived & reached
     return {

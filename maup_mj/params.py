@@ -37,14 +37,6 @@ assumption) or following thrust as on a fixed-pitch propeller."""
 DEFAULT_ROTOR_MODEL = "bemt"
 """Rotor model of the MuJoCo backend unless one is given."""
 
-CONTROL_HZ = 250.0
-"""Rate of the MuJoCo backend's controller and waypoint governor [Hz] (a 4 ms control period,
-two 2 ms physics steps of ``assets/quadrotor.xml``)."""
-
-MAX_ACCEL_MPS2 = 10.0
-"""Acceleration bound a_max of the MuJoCo backend's waypoint governor [m/s^2] (about 1 g:
-the tilt the cascade allows with thrust to spare; docs/physics.md)."""
-
 BoundaryRule = Literal["terminate", "hover"]
 BOUNDARY_RULES: tuple[str, ...] = get_args(BoundaryRule)
 """Values of :attr:`ScenarioParams.boundary` (and of ``--boundary``)."""
@@ -218,6 +210,48 @@ def power_params(name: str) -> PowerParams:
         raise ValueError(
             f"unknown power parameter set {name!r}; expected one of {list(POWER_SET_NAMES)}"
         ) from None
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """Settings of the MuJoCo backend's slot loop, read from here by every module.
+
+    Attributes:
+        control_hz: Rate of the controller and waypoint governor [Hz] (a 4 ms control
+            period: two 2 ms physics steps of ``assets/quadrotor.xml``).
+        max_accel_mps2: Acceleration bound a_max of the waypoint governor [m/s^2] (about 1 g:
+            the tilt the cascade allows with thrust to spare; docs/physics.md).
+        waypoint_tolerance_m: A waypoint counts as reached when the drone ends the slot
+            within this distance [m].
+        induced_newton_steps: Newton steps per power sample of the momentum rotor models,
+            warm-started from the previous sample's induced velocity. The hub inflow changes
+            little in one control period, so one quadratically converging step tracks the
+            root: over a 40 m hop the slot energy differs from 8 steps by 3e-6 relative
+            (tests/test_mujoco_backend.py checks it against a cold 50-step solve).
+    """
+
+    control_hz: float = 250.0
+    max_accel_mps2: float = 10.0
+    waypoint_tolerance_m: float = 0.5
+    induced_newton_steps: int = 1
+
+    def __post_init__(self) -> None:
+        owner = "PhysicsParams"
+        for name in ("control_hz", "max_accel_mps2", "waypoint_tolerance_m"):
+            _check_range(owner, name, getattr(self, name), 0.0, None, low_open=True)
+        steps = self.induced_newton_steps
+        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= 50:
+            raise ValueError(
+                f"PhysicsParams.induced_newton_steps must be an int in [1, 50], got {steps!r}"
+            )
+
+
+PHYSICS = PhysicsParams()
+"""The MuJoCo backend's slot-loop settings."""
+CONTROL_HZ = PHYSICS.control_hz
+""":attr:`PhysicsParams.control_hz` of :data:`PHYSICS` [Hz]."""
+MAX_ACCEL_MPS2 = PHYSICS.max_accel_mps2
+""":attr:`PhysicsParams.max_accel_mps2` of :data:`PHYSICS` [m/s^2]."""
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ import numpy as np
 from maup_mj import atomic
 from maup_mj.controllers.governor import rest_to_rest_profile
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES, RotorPowerModel
-from maup_mj.params import CONTROL_HZ, POWER_SETS, PowerParams, power_params
+from maup_mj.params import CONTROL_HZ, MAX_ACCEL_MPS2, POWER_SETS, PowerParams, power_params
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 """Folder of the packaged calibration files."""
@@ -57,7 +57,7 @@ FORMAT_VERSION = 1
 ENERGY_MODELS = ("kinematic", "paper", "calibrated")
 """Names accepted by :func:`energy_model_backend_kwargs` ("paper" is an alias of eq. 5)."""
 
-DEFAULT_MAX_ACCEL_MPS2 = 10.0
+DEFAULT_MAX_ACCEL_MPS2 = MAX_ACCEL_MPS2
 """a_max of the MuJoCo backend's default reference [m/s^2]: the calibration loaded by default."""
 
 PROFILE_STEP_S = 1.0 / CONTROL_HZ

@@ -256,7 +256,7 @@ def test_warm_started_induced_velocity_matches_a_cold_solve(hop_40m) -> None:
     cold = RotorPowerModel.from_params(
         PAPER_POWER, hover_thrust_n=backend.vehicle.hover_thrust_n, newton_steps=50
     ).induced_velocity_mps(thrust, hub[..., 2], np.hypot(hub[..., 0], hub[..., 1]))
-    # One warm-started Newton step per sample (INDUCED_NEWTON_STEPS) tracks the root to 1e-4.
+    # One warm-started Newton step per sample (PhysicsParams.induced_newton_steps) tracks the root to 1e-4.
     np.testing.assert_allclose(backend._induced_guess, cold, rtol=1e-3)
 
 

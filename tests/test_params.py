@@ -97,3 +97,15 @@ def test_with_scenario_validates_and_rejects_unknown_fields():
 
 def test_base_station_defaults_to_area_centre():
     assert ScenarioParams(area_side_m=300.0, max_distance_m=40.0).base_station == (150.0, 150.0)
+
+
+def test_physics_params_are_the_backends_settings_and_are_checked() -> None:
+    from maup_mj.mujoco_backend import MujocoBackend
+    from maup_mj.params import PHYSICS, PhysicsParams
+
+    backend = MujocoBackend(MAUPConfig().with_scenario(n_uavs=1))
+    assert backend.control_hz == pytest.approx(PHYSICS.control_hz)
+    assert backend.max_accel_mps2 == PHYSICS.max_accel_mps2
+    for bad in ({"control_hz": 0.0}, {"max_accel_mps2": -1.0}, {"induced_newton_steps": 0}):
+        with pytest.raises(ValueError, match="PhysicsParams"):
+            PhysicsParams(**bad)

@@ -88,7 +88,7 @@ def _step_rate(backend: Any, seconds: float, from_state: bool) -> float:
     def step(index: int) -> None:
         model, data = models[index], datas[index]
         if from_state:
-            mujoco.mj_copyData(data, model, starts[index])  # ~10 us, open loop stays short
+            mujoco.mj_copyData(data, model, starts[index])  # the open loop stays short
         mujoco.mj_step(model, data, steps)  # the bindings release the GIL while stepping
 
     threads = min(backend.threads, len(models))

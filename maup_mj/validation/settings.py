@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 from maup_mj.controllers.gains import ControllerGains, PositionGains, VelocityGains
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
 from maup_mj.mujoco_backend import MujocoBackend
-from maup_mj.params import MAUPConfig, PowerParams, power_params
+from maup_mj.params import CONTROL_HZ, MAX_ACCEL_MPS2, MAUPConfig, PowerParams, power_params
 from maup_mj.validation.ladder import flight_backend
 
 
@@ -127,11 +127,11 @@ class ValidationSettings:
     sensitivity_slots: int = 10
     sensitivity_distances_m: tuple[float, ...] = (0.0, 10.0, 40.0)
     sensitivity_speed_mps: float = 20.0
-    sensitivity_accel_mps2: float = 10.0
+    sensitivity_accel_mps2: float = MAX_ACCEL_MPS2
     sensitivity_names: tuple[str, ...] | None = None
     holdout_speeds_mps: tuple[float, ...] = (15.0, 25.0)
     slot_s: float = 4.0
-    control_hz: float = 250.0
+    control_hz: float = CONTROL_HZ
 
     def __post_init__(self) -> None:
         power_params(self.power_set)  # raises ValueError naming the valid sets
