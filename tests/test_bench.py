@@ -38,13 +38,9 @@ def test_kinematic_target_measures_every_figure(capsys: pytest.CaptureFixture[st
     assert "UAV-slots/s" in capsys.readouterr().out
 
 
-def test_render_target_times_every_camera(capsys: pytest.CaptureFixture[str]) -> None:
-    from maup_mj.rendering import GLBackendError, select_gl_backend
-
-    try:
-        select_gl_backend()
-    except GLBackendError as error:
-        pytest.skip(f"no off-screen OpenGL backend: {error}")
+def test_render_target_times_every_camera(
+    gl_backend: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     from maup_mj.bench.render import bench_render, print_render
 
     figures = bench_render(sizes=((160, 120),), frames=3, video_slots=1, verbose=False)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers import tiny_args
 from maup_mj.train.checkpoint import load_checkpoint, save_checkpoint
 from maup_mj.train.run_log import CsvLog
 from maup_mj.train.trainer import Args, train
@@ -34,28 +35,12 @@ from maup_mj.params import MAX_SLOT_S, MAUPConfig, PowerParams, ScenarioParams
 from maup_mj.task import BatchedMAUPEnv
 
 MAUP_MJ = [sys.executable, "-m", "maup_mj.cli"]
-TINY = dict(
-    slots=10,
-    episodes=4,
-    worlds=4,
-    hidden=16,
-    batch_size=32,
-    warmup_episodes=4,
-    eval_every=4,
-    eval_episodes=4,
-    checkpoint_every=4,
-    progress=False,
-    tensorboard=False,
-)
-"""One round of 4 worlds x 10 slots: a training run of about a second."""
+ONE_ROUND = 4
+"""Episodes of a training run of one round of 4 worlds (about a second)."""
 TINY_FLAGS = [
     "--slots", "10", "--worlds", "4", "--hidden", "16", "--batch-size", "32",
     "--warmup-episodes", "4", "--eval-episodes", "4", "--no-progress", "--no-tensorboard",
 ]  # fmt: skip
-
-
-def tiny(out: Path, **changes: object) -> Args:
-    return Args(out=str(out), **{**TINY, **changes})
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
@@ -112,7 +97,7 @@ def test_json_files_are_valid_json_or_not_written(tmp_path: Path) -> None:
 def test_disk_full_while_saving_a_checkpoint_keeps_the_old_one(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    train(tiny(tmp_path / "run"))
+    train(tiny_args(tmp_path / "run", episodes=ONE_ROUND))
     last = tmp_path / "run" / "checkpoints" / "last.pt"
     before = last.read_bytes()
     real_save = torch.save
@@ -133,7 +118,7 @@ def test_disk_full_during_training_is_one_line_and_keeps_the_run(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
     out = tmp_path / "run"
-    train(tiny(out))
+    train(tiny_args(out, episodes=ONE_ROUND))
     before = snapshot(out)
 
     def full_disk(obj: object, path: object, *args: object, **kwargs: object) -> None:
@@ -213,7 +198,7 @@ def test_a_render_on_a_broken_gl_backend_keeps_the_previous_video(tmp_path: Path
 # --------------------------------------------------------------------- 2 train, resume, replay
 def test_train_refuses_an_existing_run(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "run"
-    train(tiny(out))
+    train(tiny_args(out, episodes=ONE_ROUND))
     before = snapshot(out)
     code = main(["train", "--out", str(out), "--episodes", "4", *TINY_FLAGS])
     line = one_error_line(capsys.readouterr().err)
@@ -225,20 +210,20 @@ def test_train_refuses_an_existing_run(tmp_path: Path, capsys: pytest.CaptureFix
 
 def test_overwrite_starts_afresh(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    train(tiny(out, episodes=8))
-    train(tiny(out, overwrite=True))
+    train(tiny_args(out, episodes=8))
+    train(tiny_args(out, episodes=ONE_ROUND, overwrite=True))
     episodes = [row.split(",")[0] for row in (out / "train.csv").read_text().splitlines()[1:]]
     assert episodes == ["4"]
     assert load_checkpoint(out / "checkpoints" / "last.pt")["progress"]["episodes"] == 4
     with pytest.raises(ValueError, match="exclude each other"):
-        tiny(out, overwrite=True, resume=True)
+        tiny_args(out, episodes=ONE_ROUND, overwrite=True, resume=True)
 
 
 def test_resume_restores_the_stored_episode_target(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     out = tmp_path / "run"
-    train(tiny(out))
+    train(tiny_args(out, episodes=ONE_ROUND))
     assert main(["train", "--out", str(out), "--resume", "--episodes", "8"]) == 0
     # Without --episodes a resumed run keeps its stored target (8), not the default (2000).
     assert main(["train", "--out", str(out), "--resume"]) == 0
@@ -259,13 +244,13 @@ def test_resume_restores_the_stored_episode_target(
 def test_resume_rejects_a_replay_of_another_round(tmp_path: Path) -> None:
     out = tmp_path / "run"
     replay = out / "checkpoints" / "replay.npz"
-    train(tiny(out, save_replay=True))
+    train(tiny_args(out, episodes=ONE_ROUND, save_replay=True))
     old_replay = replay.read_bytes()
-    train(tiny(out, save_replay=True, resume=True, episodes=8))
+    train(tiny_args(out, save_replay=True, resume=True, episodes=8))
     replay.write_bytes(old_replay)  # the replay of round 1 beside the checkpoint of round 2
     before = snapshot(out)
     with pytest.raises(ValueError, match=r"belongs to round 1, checkpoint last\.pt to round 2"):
-        train(tiny(out, save_replay=True, resume=True, episodes=12))
+        train(tiny_args(out, save_replay=True, resume=True, episodes=12))
     assert snapshot(out) == before
 
 
@@ -273,7 +258,7 @@ def test_resume_with_a_damaged_or_missing_replay_is_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     out = tmp_path / "run"
-    train(tiny(out, save_replay=True))
+    train(tiny_args(out, episodes=ONE_ROUND, save_replay=True))
     replay = out / "checkpoints" / "replay.npz"
     replay.write_bytes(replay.read_bytes()[:200])
     code = main(["train", "--out", str(out), "--resume", "--episodes", "8"])
@@ -313,7 +298,7 @@ def test_out_under_a_regular_file_is_one_line(
 ) -> None:
     checkpoint = tmp_path / "run" / "checkpoints" / "last.pt"
     if command != "train":
-        train(tiny(tmp_path / "run"))
+        train(tiny_args(tmp_path / "run", episodes=ONE_ROUND))
 
     def work(*args: object, **kwargs: object) -> None:
         raise AssertionError("the output folder must be checked before the work")
@@ -517,7 +502,7 @@ def test_numpy_integer_uav_count_is_accepted() -> None:
 
 def test_no_temporary_files_after_a_normal_run(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    train(tiny(out, save_replay=True))
+    train(tiny_args(out, episodes=ONE_ROUND, save_replay=True))
     assert atomic.leftovers(out) == []
     shutil.rmtree(out)
 

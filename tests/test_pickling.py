@@ -10,18 +10,15 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import small_config
 
 import maup_mj
-from maup_mj.params import MAUPConfig, ScenarioParams
 from maup_mj.scene import build_highway_arena
 from maup_mj.task import BatchedMAUPEnv
 from maup_mj.traffic import TrafficModel
 
-
-def small_config(**scenario) -> MAUPConfig:
-    defaults = {"n_slots": 4}
-    defaults.update(scenario)
-    return MAUPConfig(scenario=ScenarioParams(**defaults))
+N_SLOTS = 4
+"""Episode length of the small configurations [slots]."""
 
 
 def _assert_same_step(a: tuple, b: tuple) -> None:
@@ -35,7 +32,7 @@ def _assert_same_step(a: tuple, b: tuple) -> None:
 @pytest.mark.parametrize("n_worlds", [2, 5])  # one physics chunk; two chunks
 @pytest.mark.parametrize("how", ["deepcopy", "pickle"])
 def test_mujoco_copy_continues_bit_identically_for_one_slot(n_worlds: int, how: str) -> None:
-    env = BatchedMAUPEnv(small_config(), n_worlds, "mujoco")
+    env = BatchedMAUPEnv(small_config(N_SLOTS), n_worlds, "mujoco")
     rng = np.random.default_rng(1)
     env.reset(seed=0)
     env.step(rng.uniform(-1.0, 1.0, (n_worlds, 2, 3)))  # mid-flight: controller state, lags
@@ -55,7 +52,7 @@ def test_mujoco_copy_continues_bit_identically_for_one_slot(n_worlds: int, how: 
 
 
 def test_parallel_env_with_arena_deep_copies() -> None:
-    config = small_config()
+    config = small_config(N_SLOTS)
     arena = build_highway_arena(config.scenario, TrafficModel.from_seed(config.scenario, 0, 4))
     env = maup_mj.parallel_env(config=config, backend="mujoco", backend_kwargs={"arena": arena})
     env.reset(seed=0)
@@ -73,13 +70,13 @@ def test_parallel_env_with_arena_deep_copies() -> None:
 @pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
 def test_supersuit_concat_vec_envs(backend: str) -> None:
     ss = pytest.importorskip("supersuit")
-    env = maup_mj.parallel_env(config=small_config(), backend=backend, done_agents="keep")
+    env = maup_mj.parallel_env(config=small_config(N_SLOTS), backend=backend, done_agents="keep")
     vec = ss.concat_vec_envs_v1(
         ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0, base_class="gymnasium"
     )
     observations, _ = vec.reset(seed=0)
     assert observations.shape[0] == 4  # 2 copies x 2 UAVs
-    for _ in range(small_config().scenario.n_slots):
+    for _ in range(N_SLOTS):
         observations, rewards, terminated, truncated, _ = vec.step(
             np.tile([1.0, 0.0, -1.0], (4, 1))
         )
@@ -90,7 +87,7 @@ def test_supersuit_concat_vec_envs(backend: str) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", ["maup_mj/MAUP-v0", "maup_mj/MAUP-MuJoCo-v1"])
 def test_gymnasium_async_vector_env(env_id: str) -> None:
-    config = small_config(boundary="hover")
+    config = small_config(N_SLOTS, boundary="hover")
     vec = gym.make_vec(
         env_id, num_envs=2, vectorization_mode="async", config=config, max_episode_steps=4
     )

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers import assert_drawn_figure, tiny_args
 from maup_mj.train.checkpoint import CheckpointPolicy, load_checkpoint, save_checkpoint
 from maup_mj.train.maddpg import MADDPG
 from maup_mj.train.networks import Actor
@@ -35,19 +36,9 @@ from torch.nn.utils import prune
 def checkpoint_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny trained run (its critics are needed for fine-tuning)."""
     out = tmp_path_factory.mktemp("prune_source")
-    args = Args(
-        out=str(out),
-        slots=10,
-        episodes=8,
-        worlds=4,
-        hidden=16,
-        batch_size=32,
-        warmup_episodes=4,
-        eval_every=0,
-        eval_episodes=2,
-        progress=False,
-        tensorboard=False,
-    )
+    args = tiny_args(
+        out, eval_every=0, eval_episodes=2, checkpoint_every=Args.checkpoint_every
+    )  # one evaluation, at the end; the default checkpointing
     return Path(train(args)["checkpoint"])
 
 
@@ -171,7 +162,7 @@ def test_sweep_writes_csv_and_png(checkpoint_path: Path, tmp_path: Path) -> None
     with (out / "sweep.csv").open() as handle:
         table = list(csv.DictReader(handle))
     assert len(table) == 3 and "bytes_int8_csr" in table[0] and "ratio" in table[0]
-    assert (out / "sweep.png").stat().st_size > 1000
+    assert_drawn_figure(out / "sweep.png", (10.0, 4.0))
     csr = [r["bytes_int8_csr"] for r in rows]
     assert csr[0] > csr[1] > csr[2]
     assert rows[0]["nonzeros_per_uav"] == rows[0]["weights_per_uav"]

@@ -12,12 +12,7 @@ import pytest
 from dm_control import mjcf
 
 from maup_mj.params import ScenarioParams
-from maup_mj.rendering import (
-    GLBackendError,
-    OffscreenRenderer,
-    select_gl_backend,
-    validate_size,
-)
+from maup_mj.rendering import OffscreenRenderer, validate_size
 from maup_mj.scene import CHASE_CAMERA, OVERVIEW_CAMERA, build_highway_arena, point_chase_camera
 from maup_mj.traffic import TrafficModel
 
@@ -27,14 +22,6 @@ SCENARIO = ScenarioParams()
 WIDTH, HEIGHT = 160, 120
 DOWN_FOVY_DEG = 40.0
 """Field of view of the test's nadir camera (that of ``assets/quadrotor.xml``)."""
-
-
-@pytest.fixture(scope="module")
-def gl_backend() -> str:
-    try:
-        return select_gl_backend()
-    except GLBackendError as error:
-        pytest.skip(f"no off-screen OpenGL backend: {error}")
 
 
 def _world(seed: int, camera_x_m: float = 120.0) -> tuple[mjcf.Physics, TrafficModel]:

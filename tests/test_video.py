@@ -9,6 +9,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 import pytest
+from helpers import decode_video
 
 from maup_mj.camera_grid import GridLayout
 from maup_mj.params import MAUPConfig, ScenarioParams
@@ -85,24 +86,11 @@ def test_video_sink_writes_decodable_h264(tmp_path: Path) -> None:
     assert np.all(np.diff(bright) > 0.05)
 
 
-def decode_video(path: Path) -> tuple[np.ndarray, dict]:
-    """All frames (N, H, W, 3) of a video and its ffmpeg metadata."""
-    with imageio.get_reader(path, format="FFMPEG") as reader:
-        metadata = reader.get_meta_data()
-        frames = np.stack(list(reader.iter_data()))
-    return frames, metadata
-
-
 # --------------------------------------------------------------------------- end to end
 @pytest.mark.render
-def test_render_episode_writes_video_frames_and_summary(tmp_path: Path) -> None:
-    from maup_mj.rendering import GLBackendError, select_gl_backend
+def test_render_episode_writes_video_frames_and_summary(gl_backend: str, tmp_path: Path) -> None:
     from maup_mj.video import render_episode
 
-    try:
-        select_gl_backend()
-    except GLBackendError as error:
-        pytest.skip(f"no off-screen OpenGL backend: {error}")
     config = MAUPConfig(scenario=ScenarioParams(n_uavs=2, n_slots=1, slot_s=1.0))
     settings = VideoSettings(fps=10.0, speedup=2.0, tile_size=(160, 120), n_vehicles=30)
     out = tmp_path / "run" / "eval.mp4"
