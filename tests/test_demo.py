@@ -7,22 +7,18 @@ import json
 from pathlib import Path
 
 import pytest
+from helpers import decode_video
 
 from maup_mj.cli import main
 
 
 @pytest.mark.render
-def test_demo_writes_video_and_energy_report(tmp_path: Path) -> None:
-    from maup_mj.rendering import GLBackendError, select_gl_backend
-
-    try:
-        select_gl_backend()
-    except GLBackendError as error:
-        pytest.skip(f"no off-screen OpenGL backend: {error}")
+def test_demo_writes_video_and_energy_report(gl_backend: str, tmp_path: Path) -> None:
     out = tmp_path / "demo"
     assert main(["demo", "--slots", "2", "--out", str(out)]) == 0
-    assert (out / "eval.mp4").stat().st_size > 1000
     report = json.loads((out / "energy_report.json").read_text())
+    frames, _ = decode_video(out / "eval.mp4")
+    assert len(frames) == report["frames"] and frames[0].std() > 0
     names = [row["policy"] for row in report["rows"]]
     assert names[0] == "tiny-maup" and {"hover", "oracle", "physics-oracle"} <= set(names)
     assert "tiny-maup-kinematic" in names  # the same network trained on eq. 5

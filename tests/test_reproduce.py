@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import pytest
+from helpers import assert_drawn_figure
 
 from maup_mj.reproduce.aggregate import curve_statistics, episodes_to_stable
 from maup_mj.reproduce.budgets import BUDGETS, Budget, get_budget, selected_backends
@@ -77,7 +78,7 @@ def test_quick_run_writes_every_figure_for_both_backends(quick_report):
     missing = [name for name in expected if not (out / name).is_file()]
     assert not missing
     for path in out.glob("*.png"):
-        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert_drawn_figure(path)
     assert all(row["status"] == "ok" for row in _rows(out / "trials.csv"))
 
 

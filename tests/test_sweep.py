@@ -16,6 +16,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 import pytest
+from helpers import assert_drawn_figure
+from maup_mj.train.checkpoint import load_checkpoint
 
 from maup_mj.distributed.executors import MissingExtraError, import_ray, run_trials
 from maup_mj.distributed.kinds import TrainTrialOptions, coerce_value, make_trial
@@ -243,8 +245,14 @@ def test_tiny_sweep_on_the_local_executor(tiny_local: tuple[Path, list]) -> None
     for r in results:
         folder = out / r.trial_id
         assert (folder / "result.json").is_file()
-        assert (folder / "checkpoints" / "last.pt").is_file()
-        assert (folder / "train.csv").is_file()
+        # The trial's own options trained this checkpoint, for all 8 episodes (2 rounds).
+        checkpoint = load_checkpoint(folder / "checkpoints" / "last.pt")
+        assert {k: checkpoint["args"][k] for k in ("lr", "tau")} == {
+            k: r.options[k] for k in ("lr", "tau")
+        }
+        assert checkpoint["progress"]["episodes"] == 8
+        with (folder / "train.csv").open() as handle:
+            assert [row["episode"] for row in csv.DictReader(handle)] == ["4", "8"]
         assert r.metrics["episodes"] == 4
         assert r.metrics["train_episodes"] == 8
         assert r.metrics["bound_j"] > 0.0
@@ -382,4 +390,6 @@ def test_sweep_plots_are_written(tiny_local: tuple[Path, list], tmp_path: Path) 
         "ratio_vs_lr.png",
         "ratio_vs_tau.png",
     ]
-    assert all(path.stat().st_size > 1000 for path in paths)
+    sizes_in = {"convergence.png": (6.4, 8.4)}  # two panels; the others have one (6.4 x 4.2)
+    for path in paths:
+        assert_drawn_figure(path, sizes_in.get(path.name, (6.4, 4.2)))

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from helpers import tiny_args
 from maup_mj.train.buffer import ReplayBatch, ReplayBuffer
 from maup_mj.train.checkpoint import (
     CheckpointPolicy,
@@ -25,32 +27,15 @@ from maup_mj.train.ddpg import DDPG
 from maup_mj.train.episodes import exploration_std
 from maup_mj.train.maddpg import MADDPG, LearnerParams
 from maup_mj.train.networks import Actor, soft_update
+from maup_mj.train.run_log import EVAL_SCALARS, LEARNER_METRICS, TRAIN_SCALARS
 from maup_mj.train.train_args import Args
 from maup_mj.train.trainer import add_train_command, train
 from maup_mj.train.warm_start import initialise_from, remap_input_columns, untrained_checkpoint
 
 from maup_mj.evaluation import evaluate
 from maup_mj.params import MAUPConfig
+from maup_mj.reporting import read_csv_rows
 from maup_mj.task import BatchedMAUPEnv
-
-TINY = dict(
-    slots=10,
-    episodes=8,
-    worlds=4,
-    hidden=16,
-    batch_size=32,
-    warmup_episodes=4,
-    eval_every=4,
-    eval_episodes=4,
-    checkpoint_every=4,
-    progress=False,
-    tensorboard=False,
-)
-"""A training run of seconds: 2 rounds of 4 worlds x 10 slots."""
-
-
-def tiny_args(tmp_path: Path, name: str = "run", **changes: object) -> Args:
-    return Args(out=str(tmp_path / name), **{**TINY, **changes})
 
 
 def random_batch(n: int, m: int, obs_dim: int, state_dim: int, seed: int = 0) -> ReplayBatch:
@@ -71,7 +56,7 @@ def random_batch(n: int, m: int, obs_dim: int, state_dim: int, seed: int = 0) ->
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """One tiny training run shared by the checkpoint tests."""
-    args = tiny_args(tmp_path_factory.mktemp("trained"))
+    args = tiny_args(tmp_path_factory.mktemp("trained") / "run")
     summary = train(args)
     return {"args": args, "summary": summary, "path": Path(summary["checkpoint"])}
 
@@ -256,16 +241,23 @@ def test_train_command_maps_flags_to_args() -> None:
 def test_train_smoke_writes_logs_and_checkpoints(trained: dict) -> None:
     out = Path(trained["args"].out)
     summary = trained["summary"]
-    assert summary["episodes"] == 8 and summary["updates"] > 0
+    # Round 1 (4 episodes) is warm-up; round 2 makes one update per slot: 10.
+    assert summary["episodes"] == 8 and summary["updates"] == 10
     with (out / "train.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == 2
-    for key in ("energy_j", "ratio", "out_of_area", "critic_loss", "q_mean"):
-        assert key in rows[0]
+    assert [(row["episode"], row["updates"]) for row in rows] == [("4", "0"), ("8", "10")]
+    for key in ("energy_j", "ratio", "out_of_area"):
+        assert float(rows[0][key]) >= 0.0 and float(rows[1][key]) >= 0.0, key
     assert float(rows[1]["ratio"]) > 0.0
-    with (out / "eval.csv").open() as handle:
-        assert len(list(csv.DictReader(handle))) == 2
-    assert (out / "checkpoints" / "best.pt").is_file()
+    # The learner's metrics are empty until it has made an update.
+    assert [rows[0][key] for key in LEARNER_METRICS] == [""] * len(LEARNER_METRICS)
+    assert all(math.isfinite(float(rows[1][key])) for key in LEARNER_METRICS)
+    # best.pt holds the better of the two evaluations: fewer UAVs out first, then the ratio.
+    evaluations = read_csv_rows(out / "eval.csv")
+    assert [row["episode"] for row in evaluations] == [4.0, 8.0]
+    chosen = min(evaluations, key=lambda row: (row["out_of_area"], row["ratio"]))
+    best = load_checkpoint(out / "checkpoints" / "best.pt")
+    assert best["evaluation"]["episode"] == summary["best_eval"]["episode"] == chosen["episode"]
     checkpoint = load_checkpoint(trained["path"])
     assert checkpoint["algo"] == "maup" and checkpoint["hidden"] == 16
     assert checkpoint["config"]["scenario"]["n_slots"] == 10
@@ -276,15 +268,39 @@ def test_train_smoke_writes_logs_and_checkpoints(trained: dict) -> None:
 
 
 def test_tensorboard_logging(tmp_path: Path) -> None:
-    args = tiny_args(tmp_path, episodes=4, warmup_episodes=0, tensorboard=True, eval_every=0)
+    """Every round's TRAIN_SCALARS and every evaluation's EVAL_SCALARS reach TensorBoard,
+    one point each at its episode, with the values of train.csv and eval.csv."""
+    accumulator = pytest.importorskip(
+        "tensorboard.backend.event_processing.event_accumulator",
+        reason="reading the event file needs the tensorboard package",
+    )
+    args = tiny_args(tmp_path / "run", warmup_episodes=0, tensorboard=True, eval_every=0)
     train(args)
-    assert any((Path(args.out) / "tensorboard").iterdir())
+    events = accumulator.EventAccumulator(str(Path(args.out) / "tensorboard"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    train_rows = read_csv_rows(Path(args.out) / "train.csv")
+    assert [row["episode"] for row in train_rows] == [4.0, 8.0]  # two rounds of 4 worlds
+    eval_rows = read_csv_rows(Path(args.out) / "eval.csv")
+    assert eval_rows  # the final evaluation
+    for prefix, rows, keys in (
+        ("train", train_rows, TRAIN_SCALARS),
+        ("eval", eval_rows, EVAL_SCALARS),
+    ):
+        for key in keys:
+            tag = f"{prefix}/{key}"
+            assert tag in tags, tag
+            points = events.Scalars(tag)
+            # warmup_episodes=0: the learner updates in every round, so no cell is empty.
+            assert [p.step for p in points] == [int(row["episode"]) for row in rows], tag
+            expected = [row[key] for row in rows]
+            assert [p.value for p in points] == pytest.approx(expected, rel=1e-5, abs=1e-6), tag
 
 
 def test_seeded_training_is_reproducible(tmp_path: Path) -> None:
-    first = load_checkpoint(train(tiny_args(tmp_path, "a"))["checkpoint"])
-    second = load_checkpoint(train(tiny_args(tmp_path, "b"))["checkpoint"])
-    other = load_checkpoint(train(tiny_args(tmp_path, "c", seed=2))["checkpoint"])
+    first = load_checkpoint(train(tiny_args(tmp_path / "a"))["checkpoint"])
+    second = load_checkpoint(train(tiny_args(tmp_path / "b"))["checkpoint"])
+    other = load_checkpoint(train(tiny_args(tmp_path / "c", seed=2))["checkpoint"])
     for key, value in first["actor"].items():
         assert torch.equal(value, second["actor"][key]), key
     assert not torch.equal(first["actor"]["fc1.weight"], other["actor"]["fc1.weight"])
@@ -292,9 +308,9 @@ def test_seeded_training_is_reproducible(tmp_path: Path) -> None:
 
 def test_resume_continues_bit_exactly(tmp_path: Path) -> None:
     straight = load_checkpoint(
-        train(tiny_args(tmp_path, "straight", episodes=16, save_replay=True))["checkpoint"]
+        train(tiny_args(tmp_path / "straight", episodes=16, save_replay=True))["checkpoint"]
     )
-    half = tiny_args(tmp_path, "resumed", episodes=8, save_replay=True)
+    half = tiny_args(tmp_path / "resumed", episodes=8, save_replay=True)
     train(half)
     resumed = load_checkpoint(train(replace(half, episodes=16, resume=True))["checkpoint"])
     assert resumed["progress"]["episodes"] == 16
@@ -306,20 +322,20 @@ def test_resume_continues_bit_exactly(tmp_path: Path) -> None:
 
 def test_resume_without_checkpoint_raises(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no checkpoint"):
-        train(tiny_args(tmp_path, "nothing", resume=True))
+        train(tiny_args(tmp_path / "nothing", resume=True))
 
 
 def test_ddpg_and_td3_train(tmp_path: Path) -> None:
     for name, changes in (("ddpg", {"algo": "ddpg"}), ("matd3", {"td3": True})):
-        summary = train(tiny_args(tmp_path, name, episodes=8, **changes))
+        summary = train(tiny_args(tmp_path / name, episodes=8, **changes))
         checkpoint = load_checkpoint(summary["checkpoint"])
         assert checkpoint["algo"] == changes.get("algo", "maup")
-        assert summary["updates"] > 0
+        assert summary["updates"] == 10  # one per slot of the round after warm-up
 
 
 def test_init_from_copies_networks(tmp_path: Path, trained: dict) -> None:
     args = tiny_args(
-        tmp_path, "finetune", episodes=4, init_from=str(trained["path"]), warmup_episodes=4
+        tmp_path / "finetune", episodes=4, init_from=str(trained["path"]), warmup_episodes=4
     )
     summary = train(args)
     assert summary["updates"] == 0  # warm-up only: networks unchanged, acting with the policy
@@ -467,7 +483,7 @@ def test_pretrain_kinematic_then_finetune_mujoco(tmp_path: Path, trained: dict) 
     """--init-from a kinematic checkpoint on the MuJoCo backend: the velocity inputs start
     at zero weight, so the first MuJoCo actions equal the kinematic policy's."""
     args = tiny_args(
-        tmp_path, "mujoco", backend="mujoco", slots=3, episodes=2, worlds=2, warmup_episodes=2,
+        tmp_path / "mujoco", backend="mujoco", slots=3, episodes=2, worlds=2, warmup_episodes=2,
         eval_episodes=1, init_from=str(trained["path"]),
     )  # fmt: skip
     summary = train(args)
@@ -486,7 +502,7 @@ def test_physics_options_reach_the_backend_and_survive_pruning(tmp_path: Path) -
     from maup_mj.train.prune import PruneArgs, prune_checkpoint
 
     args = tiny_args(
-        tmp_path, "through", backend="mujoco", waypoint_mode="through", slots=3, episodes=2,
+        tmp_path / "through", backend="mujoco", waypoint_mode="through", slots=3, episodes=2,
         worlds=2, warmup_episodes=2, eval_episodes=1,
     )  # fmt: skip
     assert args.backend_kwargs == {"rotor_model": "bemt", "waypoint_mode": "through"}

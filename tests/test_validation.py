@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_drawn_figure
 
 from maup_mj.mujoco_backend import MujocoBackend
 from maup_mj.params import MAUPConfig
@@ -254,12 +255,31 @@ def test_quick_run_writes_every_file(quick_run: tuple[Path, int]) -> None:
     for name in EXPECTED_FILES:
         path = out / name
         assert path.is_file() and path.stat().st_size > 0, name
-    for png in out.glob("*.png"):
-        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     readme = (out / "README.md").read_text()
     for heading in ("## E1", "## E2", "## E3", "## E4", "## E5", "## Calibrated"):
         assert heading in readme
     assert "--quick" in readme
+
+
+def test_quick_run_figures_are_drawn_at_their_size(quick_run: tuple[Path, int]) -> None:
+    """Each figure decodes to its size [inch] x FIGURE_DPI pixels and is not blank."""
+    out, _ = quick_run
+    accels = {float(row["max_accel_mps2"]) for row in _read(out / "e3_cases.csv")}
+    fitted = {float(row["max_accel_mps2"]) for row in _read(out / "surrogate_cases.csv")}
+    sizes_in = {
+        "e1_hover.png": (6.0, 3.0),
+        "e2_level_flight.png": (12.0, 3.6),
+        "e3_ratio.png": (5.5 * len(accels), 3.8),  # one panel per a_max
+        "e3_decomposition.png": (7.0, 4.0),
+        "e3_trace.png": (11.0, 3.6),
+        "e4_continuous.png": (7.0, 4.0),
+        "e5_sensitivity.png": (9.0, 3.8),
+        "surrogate.png": (5.0 * len(fitted), 4.0),  # one panel per a_max
+        "ladder_level_flight.png": (11.0, 4.0),
+    }
+    assert set(sizes_in) == {path.name for path in out.glob("*.png")}  # every figure written
+    for name, size_in in sizes_in.items():
+        assert_drawn_figure(out / name, size_in)
 
 
 def test_quick_run_passes_the_pipeline_checks(quick_run: tuple[Path, int]) -> None:

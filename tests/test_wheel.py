@@ -21,6 +21,9 @@ import venv
 from pathlib import Path
 
 import pytest
+from helpers import decode_video
+
+from maup_mj.camera_grid import GridLayout
 
 REPO = Path(__file__).resolve().parents[1]
 _IGNORE = shutil.ignore_patterns(
@@ -107,13 +110,7 @@ def test_wheel_flies_maup_mj_eval_on_mujoco(wheel_venv) -> None:
 
 @pytest.mark.slow
 @pytest.mark.render
-def test_wheel_renders_a_short_video(wheel_venv) -> None:
-    from maup_mj.rendering import GLBackendError, select_gl_backend
-
-    try:
-        select_gl_backend()
-    except GLBackendError as error:
-        pytest.skip(f"no off-screen OpenGL backend: {error}")
+def test_wheel_renders_a_short_video(gl_backend: str, wheel_venv) -> None:
     target, env, cwd = wheel_venv
     _run(
         [str(target / "bin" / "maup-mj"), "render", "--slots", "1", "--size", "160x120",
@@ -121,6 +118,8 @@ def test_wheel_renders_a_short_video(wheel_venv) -> None:
         cwd, env,
     )  # fmt: skip
     summary = json.loads((cwd / "short.json").read_text())
-    assert (cwd / "short.mp4").stat().st_size > 0
-    assert summary["frames"] >= 2
+    frames, _ = decode_video(cwd / "short.mp4")
+    assert summary["frames"] >= 2 and len(frames) == summary["frames"]
+    width, height = GridLayout.for_cameras(summary["cameras"], (160, 120)).frame_size
+    assert frames.shape[1:] == (height, width, 3) and frames[0].std() > 0
     assert summary["cameras"][:2] == ["overview", "drone_0/nadir"]
