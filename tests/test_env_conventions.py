@@ -7,32 +7,21 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import api_test, parallel_api_test, render_test
+from helpers import small_config
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import maup_mj
 from maup_mj.env import MAUPParallelEnv
-from maup_mj.params import MAUPConfig, ScenarioParams
-from maup_mj.rendering import GLBackendError, select_gl_backend
 from maup_mj.vector_env import MAUPVectorEnv
 
-
-def small_config(**scenario) -> MAUPConfig:
-    defaults = {"n_slots": 6}
-    defaults.update(scenario)
-    return MAUPConfig(scenario=ScenarioParams(**defaults))
-
-
-@pytest.fixture(scope="module")
-def gl_backend() -> str:
-    try:
-        return select_gl_backend()
-    except GLBackendError as error:
-        pytest.skip(f"no off-screen OpenGL backend: {error}")
+N_SLOTS = 6
+"""Episode length of the small configurations [slots]."""
 
 
 # ----------------------------------------------------------------------------- registration
@@ -99,7 +88,7 @@ def test_module_prefixed_id_imports_the_package():
 def test_spec_max_episode_steps_truncates_at_t():
     env = gym.make("maup_mj/MAUP-v0")
     assert env.spec.max_episode_steps == 200
-    config = small_config(boundary="hover")
+    config = small_config(N_SLOTS, boundary="hover")
     env = gym.make("maup_mj/MAUP-v0", config=config, max_episode_steps=config.scenario.n_slots)
     env.reset(seed=0)
     steps, truncated = 0, False
@@ -112,16 +101,16 @@ def test_spec_max_episode_steps_truncates_at_t():
 
 # ----------------------------------------------------------------------------- PettingZoo
 def test_pettingzoo_module_factories_and_spaces_dicts():
-    parallel = maup_mj.parallel_env(config=small_config(n_uavs=3))
+    parallel = maup_mj.parallel_env(config=small_config(N_SLOTS, n_uavs=3))
     assert isinstance(parallel, MAUPParallelEnv)
-    assert parallel.max_cycles == 6
+    assert parallel.max_cycles == N_SLOTS
     assert set(parallel.observation_spaces) == set(parallel.possible_agents)
     assert set(parallel.action_spaces) == set(parallel.possible_agents)
     for agent in parallel.possible_agents:
         assert parallel.observation_spaces[agent] is parallel.observation_space(agent)
         assert parallel.action_spaces[agent] is parallel.action_space(agent)
-    aec = maup_mj.env(config=small_config(n_uavs=3))
-    assert aec.unwrapped.max_cycles == 6
+    aec = maup_mj.env(config=small_config(N_SLOTS, n_uavs=3))
+    assert aec.unwrapped.max_cycles == N_SLOTS
     api_test(aec, num_cycles=20)
     from maup_mj import env as env_module
 
@@ -129,7 +118,7 @@ def test_pettingzoo_module_factories_and_spaces_dicts():
 
 
 def test_keep_mode_parallel_api_and_zeroed_departed_agent():
-    config = small_config(n_uavs=3, area_side_m=100.0, n_slots=12)
+    config = small_config(12, n_uavs=3, area_side_m=100.0)
     parallel_api_test(MAUPParallelEnv(config, done_agents="keep"), num_cycles=50)
     env = MAUPParallelEnv(config, done_agents="keep")
     env.reset(seed=0, options={"start_xy_m": [[2.0, 50.0], [50.0, 50.0], [60.0, 50.0]]})
@@ -148,10 +137,38 @@ def test_keep_mode_parallel_api_and_zeroed_departed_agent():
     assert truncs == {"uav_0": False, "uav_1": True, "uav_2": True}
 
 
+@pytest.mark.parametrize(
+    "scenario",
+    [{}, {"n_uavs": 3, "area_side_m": 100.0}],  # 3 UAVs in 100 m: random actions leave early
+    ids=["two-uavs", "three-uavs-with-departures"],
+)
+def test_mujoco_view_passes_the_parallel_api_test(scenario):
+    env = maup_mj.parallel_env(config=small_config(N_SLOTS, **scenario), backend="mujoco")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        parallel_api_test(env, num_cycles=3 * N_SLOTS)
+    # parallel_api_test reports some contract breaches (a dead agent given a reward, a
+    # live one given none) only as warnings.
+    from_pettingzoo = [str(w.message) for w in caught if "pettingzoo" in w.filename]
+    assert not from_pettingzoo, from_pettingzoo
+    env.close()
+
+
+def test_mujoco_view_passes_the_parallel_seed_test():
+    def make():
+        return maup_mj.parallel_env(config=small_config(N_SLOTS), backend="mujoco")
+
+    parallel_seed_test(make, num_cycles=N_SLOTS)
+    # The seed is what makes two runs equal: another seed starts the UAVs elsewhere.
+    first, _ = make().reset(seed=42)
+    other, _ = make().reset(seed=43)
+    assert not np.array_equal(first["uav_0"], other["uav_0"])
+
+
 def test_np_random_is_the_generator_the_environment_uses():
-    parallel = MAUPParallelEnv(small_config())
-    joint = gym.make("maup_mj/MAUP-v0", config=small_config()).unwrapped
-    scenario = small_config().scenario
+    parallel = MAUPParallelEnv(small_config(N_SLOTS))
+    joint = gym.make("maup_mj/MAUP-v0", config=small_config(N_SLOTS)).unwrapped
+    scenario = small_config(N_SLOTS).scenario
     for env in (parallel, joint):
         env.reset(seed=3)
         assert env.np_random is env.world.rng
@@ -168,24 +185,24 @@ def test_np_random_is_the_generator_the_environment_uses():
 # ----------------------------------------------------------------------------- actions
 def test_actions_out_of_range_clipped_by_default_or_raise():
     start = {"start_xy_m": [[200.0, 200.0], [100.0, 100.0]]}
-    clipped = MAUPParallelEnv(small_config())
-    exact = MAUPParallelEnv(small_config())
+    clipped = MAUPParallelEnv(small_config(N_SLOTS))
+    exact = MAUPParallelEnv(small_config(N_SLOTS))
     clipped.reset(seed=0, options=start)
     exact.reset(seed=0, options=start)
     _, r1, *_ = clipped.step({"uav_0": np.array([1.7, 0.0, 1.01]), "uav_1": np.zeros(3)})
     _, r2, *_ = exact.step({"uav_0": np.array([1.0, 0.0, 1.0]), "uav_1": np.zeros(3)})
     assert r1 == r2
-    strict = MAUPParallelEnv(small_config(), out_of_range_actions="raise")
+    strict = MAUPParallelEnv(small_config(N_SLOTS), out_of_range_actions="raise")
     strict.reset(seed=0)
     with pytest.raises(ValueError, match=r"\[-1, 1\]"):
         strict.step({a: np.array([1.01, 0.0, 0.0]) for a in strict.agents})
     with pytest.raises(ValueError, match="out_of_range_actions"):
-        MAUPParallelEnv(small_config(), out_of_range_actions="wrap")
+        MAUPParallelEnv(small_config(N_SLOTS), out_of_range_actions="wrap")
 
 
 @pytest.mark.parametrize("bad", [np.array([np.inf, 0.0, 0.0]), np.array([0.0, np.nan, 0.0])])
 def test_non_finite_actions_raise(bad):
-    env = gym.make("maup_mj/MAUP-v0", config=small_config()).unwrapped
+    env = gym.make("maup_mj/MAUP-v0", config=small_config(N_SLOTS)).unwrapped
     env.reset(seed=0)
     with pytest.raises(ValueError, match="NaN or inf"):
         env.step(np.concatenate([bad, np.zeros(3)]))
@@ -193,11 +210,11 @@ def test_non_finite_actions_raise(bad):
 
 @pytest.mark.parametrize("bad", ["abc", None, np.array(["1", "0", "0"]), np.array([1j, 0, 0])])
 def test_non_numeric_actions_raise_type_error(bad):
-    parallel = MAUPParallelEnv(small_config())
+    parallel = MAUPParallelEnv(small_config(N_SLOTS))
     parallel.reset(seed=0)
     with pytest.raises(TypeError, match="real numbers"):
         parallel.step({"uav_0": bad, "uav_1": np.zeros(3)})
-    joint = gym.make("maup_mj/MAUP-v0", config=small_config()).unwrapped
+    joint = gym.make("maup_mj/MAUP-v0", config=small_config(N_SLOTS)).unwrapped
     joint.reset(seed=0)
     with pytest.raises(TypeError, match="real numbers"):
         joint.step(bad)
@@ -206,7 +223,7 @@ def test_non_numeric_actions_raise_type_error(bad):
 # ----------------------------------------------------------------------------- rendering
 def test_render_mode_other_than_rgb_array_is_a_clear_error():
     with pytest.raises(ValueError, match="rgb_array"):
-        MAUPParallelEnv(small_config(), render_mode="human")
+        MAUPParallelEnv(small_config(N_SLOTS), render_mode="human")
     with pytest.raises(ValueError, match="rgb_array"):
         gym.make("maup_mj/MAUP-v0", render_mode="ansi")
     assert MAUPParallelEnv.metadata["render_fps"] > 0
@@ -214,7 +231,7 @@ def test_render_mode_other_than_rgb_array_is_a_clear_error():
 
 
 def test_kinematic_render_gymnasium():
-    env = gym.make("maup_mj/MAUP-v0", config=small_config(), render_mode="rgb_array")
+    env = gym.make("maup_mj/MAUP-v0", config=small_config(N_SLOTS), render_mode="rgb_array")
     check_env(env.unwrapped)
     env.reset(seed=0)
     frame = env.render()
@@ -228,7 +245,7 @@ def test_kinematic_render_gymnasium():
 def test_record_video_wrapper(tmp_path):
     pytest.importorskip("moviepy")  # RecordVideo's encoder (dev extra)
     video = gym.wrappers.RecordVideo(
-        gym.make("maup_mj/MAUP-v0", config=small_config(), render_mode="rgb_array"),
+        gym.make("maup_mj/MAUP-v0", config=small_config(N_SLOTS), render_mode="rgb_array"),
         str(tmp_path / "videos"),
         episode_trigger=lambda episode: True,
         disable_logger=True,
@@ -248,7 +265,8 @@ def test_pettingzoo_render_test():
     # maup-mj rejects by design; it then renders every mode in metadata["render_modes"].
     def env_fn(render_mode=None):
         return maup_mj.env(
-            config=small_config(), render_mode=None if render_mode == "human" else render_mode
+            config=small_config(N_SLOTS),
+            render_mode=None if render_mode == "human" else render_mode,
         )
 
     render_test(env_fn)
@@ -256,37 +274,60 @@ def test_pettingzoo_render_test():
 
 @pytest.mark.render
 def test_mujoco_render_default_arguments_is_the_video_grid(gl_backend):
-    from maup_mj.camera_grid import GridLayout, resolve_cameras
+    from maup_mj.camera_grid import GridLayout
+    from maup_mj.env_render import DEFAULT_TILE_SIZE, MujocoFrameRenderer
+    from maup_mj.scene import CHASE_CAMERA, OVERVIEW_CAMERA
     from maup_mj.vehicle import CAMERA_NAME
 
-    config = small_config(n_slots=2)
+    config = small_config(2)
     env = maup_mj.parallel_env(config=config, backend="mujoco", render_mode="rgb_array")
     env.reset(seed=0)
     frame = env.render()
-    renderer = env._renderer
-    cameras = resolve_cameras(None, renderer.model, [f"drone_{j}/{CAMERA_NAME}" for j in range(2)])
-    assert renderer.cameras == cameras
-    assert cameras[0] == "overview" and cameras[1:3] == [
-        f"drone_{j}/{CAMERA_NAME}" for j in range(2)
-    ]
-    width, height = GridLayout.for_cameras(cameras, (320, 240)).frame_size
+    # The video's automatic grid: the overview, each UAV's downward camera and, in the
+    # fourth tile of the 2 x 2 grid, the chase camera.
+    grid = MujocoFrameRenderer(env.world)
+    cameras = [OVERVIEW_CAMERA, *(f"drone_{j}/{CAMERA_NAME}" for j in range(2)), CHASE_CAMERA]
+    assert grid.cameras == cameras
+    np.testing.assert_array_equal(frame, grid.render())
+    grid.close()
+    layout = GridLayout.for_cameras(cameras, DEFAULT_TILE_SIZE)
+    assert (layout.columns, layout.rows) == (2, 2)
+    width, height = layout.frame_size
     assert frame.shape == (height, width, 3) and frame.dtype == np.uint8
-    assert frame[:240, :320].std() > 0  # the overview shows the arena
+    tiles = [_tile(frame, layout, k) for k in range(len(cameras))]
+    for camera, tile in zip(cameras, tiles, strict=True):
+        assert tile.std() > 0, f"{camera} draws nothing"
+    for a in range(len(tiles)):
+        for b in range(a + 1, len(tiles)):
+            assert not np.array_equal(tiles[a], tiles[b]), (cameras[a], cameras[b])
+    # Rendering reads the state: the same state draws the same frame, and once the UAVs
+    # have flown a slot their downward cameras see other ground.
+    np.testing.assert_array_equal(env.render(), frame)
+    env.step(dict.fromkeys(env.agents, np.array([1.0, 0.0, 1.0])))
+    moved = env.render()
+    for k in (1, 2):
+        assert not np.array_equal(_tile(moved, layout, k), tiles[k]), cameras[k]
     # The physics model is untouched: no arena, no overview camera.
-    assert "overview" not in [
-        env.world.backend.model.camera(k).name for k in range(env.world.backend.model.ncam)
-    ]
+    model = env.world.backend.model
+    assert OVERVIEW_CAMERA not in [model.camera(k).name for k in range(model.ncam)]
     env.close()
 
     joint = gym.make("maup_mj/MAUP-MuJoCo-v1", config=config, render_mode="rgb_array")
     joint.reset(seed=0)
-    assert joint.render().shape == frame.shape
+    np.testing.assert_array_equal(joint.render(), frame)
     joint.close()
+
+
+def _tile(frame: np.ndarray, layout, index: int) -> np.ndarray:
+    """Tile ``index`` of a composed camera-grid ``frame`` (layout: a camera_grid.GridLayout)."""
+    x, y = layout.tile_origin(index)
+    width, height = layout.tile_size
+    return frame[y : y + height, x : x + width]
 
 
 # ----------------------------------------------------------------------------- vector env
 def test_make_vec_vector_entry_point_steps_b_worlds_in_one_call():
-    config = small_config(boundary="hover")
+    config = small_config(N_SLOTS, boundary="hover")
     vec = gym.make_vec(
         "maup_mj/MAUP-v0", num_envs=3, vectorization_mode="vector_entry_point", config=config
     )
@@ -310,7 +351,7 @@ def test_make_vec_vector_entry_point_steps_b_worlds_in_one_call():
 
 
 def test_vector_env_terminates_worlds_whose_uavs_all_left_in_lockstep():
-    config = small_config(n_uavs=1, area_side_m=100.0, n_slots=4)
+    config = small_config(4, n_uavs=1, area_side_m=100.0)
     vec = MAUPVectorEnv(2, config=config, max_episode_steps=3)
     vec.reset(seed=0, options={"start_xy_m": np.array([[[2.0, 50.0]], [[50.0, 50.0]]])})
     west, hover = [-1.0, 0.0, 1.0], [1.0, 0.0, -1.0]

@@ -323,11 +323,14 @@ def test_physics_chunks_equal_one_model() -> None:
     np.testing.assert_allclose(results[0].position_m, results[1].position_m, rtol=0, atol=1e-9)
     np.testing.assert_allclose(results[0].energy_j, results[1].energy_j, rtol=1e-12)
     chunked = _momentum_backend(TWO_UAVS, 3, drones_per_model=2)
-    # Names carry the batch-wide world index in every chunk.
-    last = chunked.models[2]
-    assert last.body(int(chunked._chunks[2].swarm.body_ids[0, 1])).name == (
-        "world_2/drone_1/quadrotor"
-    )
+    # Names carry the batch-wide world index in every chunk: chunk k holds world k only.
+    for k, model in enumerate(chunked.models):
+        for world in range(3):
+            for drone in range(2):
+                body = mujoco.mj_name2id(
+                    model, mujoco.mjtObj.mjOBJ_BODY, f"world_{world}/drone_{drone}/quadrotor"
+                )
+                assert (body >= 0) == (world == k), (k, world, drone)
 
 
 @pytest.mark.parametrize("rotor_model", ["bemt", "momentum-constant-speed"])
