@@ -58,6 +58,7 @@ def register_envs() -> None:
 
 def parallel_env(**kwargs: Any) -> MAUPParallelEnv:
     """PettingZoo convention: the parallel environment, ``MAUPParallelEnv(**kwargs)``."""
+    # deferred: `import maup_mj` imports no environment module
     from maup_mj.env import MAUPParallelEnv
 
     return MAUPParallelEnv(**kwargs)

@@ -14,6 +14,7 @@ import sys
 import time
 from collections.abc import Sequence
 
+from maup_mj import evaluation
 from maup_mj.cli_common import (
     add_energy_model_argument,
     add_physics_arguments,
@@ -89,11 +90,9 @@ def _run_eval(args: argparse.Namespace) -> int:
     config = config_from_args(args, policy=args.policy)
     policy = load_policy(args.policy, config)
     backend_kwargs = {**energy_model_kwargs(args, config), **physics_kwargs(args)}
-    from maup_mj.evaluation import evaluate, traffic_monitor
-
     started = time.perf_counter()
-    monitor = None if args.no_monitor else traffic_monitor(config.scenario, args.seed)
-    result = evaluate(
+    monitor = None if args.no_monitor else evaluation.traffic_monitor(config.scenario, args.seed)
+    result = evaluation.evaluate(
         policy, config, args.backend, args.episodes, args.seed, monitor=monitor,
         backend_kwargs=backend_kwargs, progress=not args.json,
     )  # fmt: skip

@@ -10,8 +10,9 @@ import typing
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from maup_mj.finite import check_result
 from maup_mj.options import ScenarioOptions, option_info
-from maup_mj.params import MAUPConfig
+from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, slots: int | None = None) -> None:
@@ -86,8 +87,6 @@ def print_json(obj: Any) -> None:
         maup_mj.finite.NonFiniteError: ``obj`` holds NaN or an infinity (naming its key);
             nothing is printed.
     """
-    from maup_mj.finite import check_result
-
     check_result(obj, "output")
     sys.stdout.write(json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
@@ -109,6 +108,7 @@ def energy_model_kwargs(args: argparse.Namespace, config: MAUPConfig) -> dict[st
         return {}
     if getattr(args, "backend", "kinematic") != "kinematic":
         raise ValueError("--energy-model calibrated applies to --backend kinematic only")
+    # deferred: imports numba
     from maup_mj.surrogate import energy_model_backend_kwargs
 
     return energy_model_backend_kwargs(args.energy_model, config.power.name)
@@ -117,7 +117,6 @@ def energy_model_kwargs(args: argparse.Namespace, config: MAUPConfig) -> dict[st
 def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--rotor-model`` and ``--waypoint-mode`` (MuJoCo backend only)."""
     from maup_mj.controllers.governor import WAYPOINT_MODES
-    from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS
 
     parser.add_argument(
         "--rotor-model",

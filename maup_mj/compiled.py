@@ -37,7 +37,9 @@ import math
 import numpy as np
 from numba import njit
 
+from maup_mj import bemt, bemt_step, fused_state, mj_step_call, motor, rotor_power
 from maup_mj.bemt_step import bemt_physics_step
+from maup_mj.controllers import cascade, cascade_data, governor
 from maup_mj.controllers.cascade import (
     cascade_step,
     check_governed_control,
@@ -75,9 +77,6 @@ def _drop_stale_kernel_cache() -> None:
     """
     import hashlib
     from pathlib import Path
-
-    from maup_mj import bemt, bemt_step, fused_state, mj_step_call, motor, rotor_power
-    from maup_mj.controllers import cascade, cascade_data, governor
 
     digest = hashlib.sha256()
     inlined = (governor, cascade, cascade_data, bemt, bemt_step, motor, rotor_power)

@@ -19,6 +19,7 @@ from maup_mj.atomic import ensure_folder, write_json, write_text
 from maup_mj.cli_common import seed_argument
 from maup_mj.evaluation import evaluate
 from maup_mj.params import POWER_SET_NAMES, MAUPConfig, ScenarioParams, power_params
+from maup_mj.physics_bound import physics_bound_j
 from maup_mj.registry import SHIPPED_POLICIES, load_policy, shipped_checkpoint
 
 DEFAULT_POLICY = "tiny-maup"
@@ -37,6 +38,7 @@ def side_by_side(left: Path, right: Path, out: Path, labels: tuple[str, str], fp
     import imageio_ffmpeg
     import numpy as np
 
+    # deferred: imports mujoco, dm_control, cv2
     from maup_mj.video import VideoSink
 
     readers = [imageio_ffmpeg.read_frames(str(path)) for path in (left, right)]
@@ -176,8 +178,6 @@ def _report(
     baselines: dict[str, dict[str, Any]],
     wall_s: float,
 ) -> dict[str, Any]:
-    from maup_mj.physics_bound import physics_bound_j
-
     physics_bound = physics_bound_j(config)
     physics = video["energy_j"]
     kinematic = video["kinematic_energy_j"]

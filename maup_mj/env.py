@@ -17,6 +17,7 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
 from maup_mj.actions import ACTION_DIM
+from maup_mj.env_render import make_frame_renderer
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
@@ -231,8 +232,6 @@ class MAUPParallelEnv(ParallelEnv):
         if self.render_mode is None:
             return None
         if self._renderer is None:
-            from maup_mj.env_render import make_frame_renderer
-
             self._renderer = make_frame_renderer(self.world)
         return self._renderer.render()
 

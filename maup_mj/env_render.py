@@ -65,6 +65,7 @@ class MujocoFrameRenderer(FrameRenderer):
     ) -> None:
         import mujoco
 
+        # deferred: imports mujoco, dm_control
         from maup_mj.camera_grid import GridLayout, resolve_cameras
         from maup_mj.rendering import OffscreenRenderer, camera_names
         from maup_mj.scene import OVERVIEW_CAMERA

@@ -12,6 +12,7 @@ from maup_mj.baselines import Policy
 from maup_mj.energy import slot_energy_j
 from maup_mj.finite import check_result
 from maup_mj.params import DEFAULT_ROTOR_MODEL, MAUPConfig, ScenarioParams
+from maup_mj.physics_bound import physics_bound_j
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
 MAX_WORLDS = {"kinematic": 256, "mujoco": 8}
@@ -180,8 +181,6 @@ def _physics_bound_entries(
 ) -> dict[str, float]:
     """``physics_bound_j`` [J], the physics lower bound of the same setting, and the mean
     episode energy ``energy_j`` [J] over it (``physics_ratio``)."""
-    from maup_mj.physics_bound import physics_bound_j
-
     kwargs = backend_kwargs or {}
     physics_bound = physics_bound_j(
         config,
@@ -227,6 +226,7 @@ def traffic_monitor(scenario: ScenarioParams, seed: int) -> Monitor:
     ``road_coverage`` in the step info and the evaluation summary."""
     import mujoco
 
+    # deferred: imports mujoco
     from maup_mj.monitoring import TrafficMonitor
     from maup_mj.traffic import TrafficModel
     from maup_mj.vehicle import CAMERA_NAME, QUADROTOR_XML

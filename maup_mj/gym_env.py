@@ -19,6 +19,7 @@ from gymnasium import spaces
 
 from maup_mj import register_envs
 from maup_mj.env import RENDER_FPS, RENDER_MODES, check_render_mode
+from maup_mj.env_render import make_frame_renderer
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
@@ -128,8 +129,6 @@ class MAUPJointEnv(gym.Env):
         if self.render_mode is None:
             return None
         if self._renderer is None:
-            from maup_mj.env_render import make_frame_renderer
-
             self._renderer = make_frame_renderer(self.world)
         return self._renderer.render()
 

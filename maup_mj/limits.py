@@ -44,6 +44,7 @@ def check_backend_limits(
     kwargs = dict(backend_kwargs or {})
     gains = kwargs.get("gains")
     if gains is None:
+        # deferred: imports numba
         from maup_mj.controllers.gains import ControllerGains
 
         gains = ControllerGains()

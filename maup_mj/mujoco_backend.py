@@ -52,6 +52,7 @@ from maup_mj.controllers.gains import ControllerGains, RateGains
 from maup_mj.controllers.governor import ReferenceGovernor
 from maup_mj.controllers.pid import CascadedPIDController
 from maup_mj.limits import check_backend_limits
+from maup_mj.mj_step_call import mj_step_address
 from maup_mj.momentum_rotor import RotorPowerModel
 from maup_mj.mujoco_chunks import (
     SlotLoopArrays,
@@ -275,8 +276,6 @@ class MujocoBackend(PicklableBackend):
             RuntimeError: If MuJoCo's C library cannot be located.
             ValueError: If the vehicle does not have 4 rotors (the mixer is written for 4).
         """
-        from maup_mj.mj_step_call import mj_step_address
-
         self._mj_step_address = mj_step_address()
         if self.vehicle.n_rotors != 4:
             raise ValueError(

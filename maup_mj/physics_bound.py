@@ -35,6 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from maup_mj import atomic
+from maup_mj.actions import encode_actions
+from maup_mj.baselines import OraclePolicy
 from maup_mj.params import MAUPConfig
 
 DISTANCES_M = tuple(float(d) for d in np.arange(0.0, 40.01, 2.5))
@@ -72,6 +75,7 @@ class SlotEnergyCurve:
 
 @functools.cache
 def _physics_source_hash() -> str:
+    # deferred: imports mujoco, numba (only the source files of these modules are hashed)
     from maup_mj import (
         bemt,
         bemt_step,
@@ -158,7 +162,6 @@ def _measure(config: MAUPConfig, rotor_model: str, waypoint_mode: str) -> SlotEn
 
 @functools.cache
 def _cached_curve(config: MAUPConfig, rotor_model: str, waypoint_mode: str) -> SlotEnergyCurve:
-    from maup_mj import atomic
     from maup_mj.propulsion import cache_dir
 
     path = cache_dir() / f"slot_energy_{_key(config, rotor_model, waypoint_mode)}.json"
@@ -209,8 +212,6 @@ class PhysicsOraclePolicy:
     name = "physics-oracle"
 
     def __init__(self) -> None:
-        from maup_mj.baselines import OraclePolicy
-
         self._path = OraclePolicy()
         self._distance_m: float | None = None
 
@@ -219,8 +220,6 @@ class PhysicsOraclePolicy:
         self._distance_m = None
 
     def __call__(self, observations: np.ndarray, env) -> np.ndarray:
-        from maup_mj.actions import encode_actions
-
         if self._distance_m is None:
             backend = env.backend
             curve = slot_energy_curve(

@@ -23,7 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from maup_mj import atomic, reporting
+from maup_mj import atomic, reporting, task
+from maup_mj.evaluation import evaluate
+from maup_mj.params import MAUPConfig
+from maup_mj.physics_bound import _physics_source_hash
+from maup_mj.registry import load_policy
 from maup_mj.reporting import fmt, markdown_table
 
 EVAL_SEED = 500_000
@@ -47,9 +51,6 @@ def _interval(values: list[float]) -> tuple[float, float]:
 def _evaluate(
     spec: str, config: Any, backend: str, episodes: int, waypoint_mode: str = "stop"
 ) -> dict[str, Any]:
-    from maup_mj.evaluation import evaluate
-    from maup_mj.registry import load_policy
-
     physics = {"waypoint_mode": waypoint_mode} if backend == "mujoco" else None
     result = evaluate(
         load_policy(spec, config), config, backend, episodes, EVAL_SEED, backend_kwargs=physics
@@ -69,9 +70,6 @@ def _evaluate(
 def _row_key(speed: float, label: str, spec: str, episodes: int, waypoint_mode: str) -> str:
     """Cache key of one report row: everything its numbers depend on."""
     import hashlib
-
-    from maup_mj import task
-    from maup_mj.physics_bound import _physics_source_hash
 
     path = Path(spec)
     policy = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else spec
@@ -101,8 +99,6 @@ def run_report(
     With ``cache`` (a JSON file) every finished row is stored under a key of what it depends
     on (speed, policy file contents, episodes, waypoint mode, seed, physics and task source),
     so a re-run evaluates only new or changed policies."""
-    from maup_mj.params import MAUPConfig
-
     done = _load_cache(cache)
     rows = []
     for speed in speeds:
@@ -319,6 +315,7 @@ def write_report(
 
 def add_physics_report_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj physics-report``."""
+    # deferred: imports numba
     from maup_mj.controllers.governor import WAYPOINT_MODES
 
     parser = subparsers.add_parser(

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from maup_mj.baselines import BASELINES, Policy
 from maup_mj.params import PAPER_POWER, MAUPConfig
+from maup_mj.physics_bound import PhysicsOraclePolicy
 
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
 
@@ -77,8 +78,6 @@ def load_policy(spec: str, config: MAUPConfig | None = None) -> Policy:
     if spec in BASELINES:
         return BASELINES[spec]()
     if spec == "physics-oracle":
-        from maup_mj.physics_bound import PhysicsOraclePolicy
-
         return PhysicsOraclePolicy()
     path = _shipped_for(spec, config) if spec in SHIPPED_POLICIES else Path(spec)
     if spec not in SHIPPED_POLICIES and not (path.suffix == ".pt" or path.exists()):
@@ -87,6 +86,6 @@ def load_policy(spec: str, config: MAUPConfig | None = None) -> Policy:
         )
     if not path.is_file():
         raise ValueError(f"policy checkpoint {str(path)!r} does not exist")
-    from maup_mj.train.checkpoint import CheckpointPolicy  # training layer, imported on demand
+    from maup_mj.train.checkpoint import CheckpointPolicy  # deferred: imports torch
 
     return CheckpointPolicy(path, config=config)

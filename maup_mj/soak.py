@@ -27,6 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from maup_mj.cli_common import print_json
+from maup_mj.params import MAUPConfig, ScenarioParams
+from maup_mj.task import BatchedMAUPEnv
+
 MIB = 1024.0 * 1024.0
 
 
@@ -79,6 +83,7 @@ def summarise(samples: list[tuple[float, float]], units: int, unit: str) -> dict
 
 def soak_training(episodes: int, period_s: float) -> dict[str, Any]:
     """``episodes`` kinematic training episodes in one run (module docstring)."""
+    # deferred: imports torch, numba
     from maup_mj.train.trainer import Args, train
 
     with tempfile.TemporaryDirectory(prefix="maup-mj-soak-") as folder:
@@ -107,9 +112,6 @@ def soak_mujoco(
 ) -> dict[str, Any]:
     """``slots`` MuJoCo slots in episodes of ``episode_slots``, random actions, on the
     backend's default rotor model or ``rotor_model``."""
-    from maup_mj.params import MAUPConfig, ScenarioParams
-    from maup_mj.task import BatchedMAUPEnv
-
     config = MAUPConfig(scenario=ScenarioParams(n_slots=episode_slots, boundary="hover"))
     kwargs = {} if rotor_model is None else {"rotor_model": rotor_model}
     env = BatchedMAUPEnv(config, n_worlds=1, backend="mujoco", backend_kwargs=kwargs)
@@ -131,8 +133,6 @@ def soak_mujoco(
 
 def main(argv: list[str] | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Command line of ``python -m maup_mj.soak``; prints and returns the JSON summary."""
-    from maup_mj.cli_common import print_json
-
     parser = argparse.ArgumentParser(prog="python -m maup_mj.soak", description=__doc__)
     parser.add_argument("--train-episodes", type=int, default=10_000)
     parser.add_argument("--mujoco-slots", type=int, default=1_000)

@@ -88,6 +88,7 @@ class VehicleMass:
 @lru_cache(maxsize=1)
 def mjcf_vehicle() -> VehicleMass:
     """Mass, gravity and rotor count of ``assets/quadrotor.xml`` (compiled once)."""
+    # deferred: imports mujoco
     from maup_mj.vehicle import load_quadrotor_model, read_vehicle
 
     vehicle = read_vehicle(load_quadrotor_model())

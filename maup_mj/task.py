@@ -43,6 +43,7 @@ from maup_mj.backend import SlotBackend
 from maup_mj.comms import link_distance_m, received_power_w, shannon_rate_bps, sinr
 from maup_mj.energy import energy_lower_bound_j
 from maup_mj.finite import check_step
+from maup_mj.kinematic import KinematicBackend
 from maup_mj.limits import check_backend_limits
 from maup_mj.params import MAUPConfig
 
@@ -88,10 +89,9 @@ def make_backend(
         ValueError: for an unknown backend name.
     """
     if name == "kinematic":
-        from maup_mj.kinematic import KinematicBackend
-
         return KinematicBackend(config, n_worlds, **backend_kwargs)
     if name == "mujoco":
+        # deferred: imports mujoco, numba
         from maup_mj.mujoco_backend import MujocoBackend
 
         return MujocoBackend(config, n_worlds, **backend_kwargs)

@@ -153,6 +153,7 @@ class VehicleProperties:
             drag_coefficient_kgpm: 0.5 rho S_FP of the fuselage drag F = -c |v| v [kg/m]
                 (a feedforward term of the controller).
         """
+        # deferred: imports numba
         from maup_mj.controllers.vehicle import QuadrotorProperties
 
         return QuadrotorProperties(

@@ -477,6 +477,7 @@ def add_prune_command(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_prune(namespace: argparse.Namespace) -> int:
+    # deferred: train imports no CLI code at module level
     from maup_mj.cli_common import print_json
 
     pargs = dataclass_from_namespace(PruneArgs, namespace)

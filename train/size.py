@@ -26,6 +26,9 @@ import numpy as np
 import torch
 from maup_mj.train.networks import PAPER_HIDDEN_WIDTHS, Actor, Critic
 
+from maup_mj.params import MAUPConfig
+from maup_mj.task import BatchedMAUPEnv
+
 PAPER_SIZE_RATIOS = {128: 11.89, 64: 3.79, 32: 1.63, 16: 1.0}
 """Table II of the paper: model size relative to the 16-neuron model."""
 FLOAT32_BYTES = 4
@@ -301,9 +304,6 @@ def add_size_command(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_size(args: argparse.Namespace) -> int:
-    from maup_mj.params import MAUPConfig
-    from maup_mj.task import BatchedMAUPEnv
-
     config = MAUPConfig()
     if args.uavs is not None:
         config = config.with_scenario(n_uavs=args.uavs)

@@ -390,6 +390,7 @@ def train(args: Args, *, explicit: set[str] | None = None) -> dict[str, Any]:
 # --------------------------------------------------------------------- command line
 def add_train_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj train``."""
+    # deferred: train imports no CLI code at module level
     from maup_mj.cli_common import add_scenario_arguments
 
     parser = subparsers.add_parser(

@@ -30,6 +30,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from maup_mj.distributed.executors import run_trials
+from maup_mj.distributed.sweep import load_sweep
+
 TINY = Path(__file__).resolve().parents[2] / "examples" / "sweeps" / "tiny.toml"
 """The default sweep: the tiny example."""
 
@@ -132,9 +135,6 @@ def _executor_line(executor: str, measured: list[dict[str, Any]]) -> str:
 
 
 def _sweep_once(executor: str, sweep_file: str, max_concurrent: int) -> dict[str, Any]:
-    from maup_mj.distributed.executors import run_trials
-    from maup_mj.distributed.sweep import load_sweep
-
     sweep = load_sweep(sweep_file)
     with tempfile.TemporaryDirectory(prefix="maup-mj-bench-") as out:
         started = time.perf_counter()

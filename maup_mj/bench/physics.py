@@ -162,6 +162,7 @@ def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple
 
 
 def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
+    # deferred: imports numba
     from maup_mj.mujoco_backend import MujocoBackend
 
     config = MAUPConfig().with_scenario(n_uavs=n_uavs)
@@ -277,6 +278,7 @@ def bench_training(episodes: int = 16) -> dict[str, Any]:
     """
     import tempfile
 
+    # deferred: imports torch
     from maup_mj.train.trainer import Args, train
 
     with tempfile.TemporaryDirectory() as folder:

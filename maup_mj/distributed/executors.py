@@ -38,7 +38,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from maup_mj import atomic
+from maup_mj import __version__, atomic
 from maup_mj.distributed.trial import (
     Trial,
     TrialOutcome,
@@ -225,8 +225,6 @@ def _drive(
 
 def _check_version(outcome: TrialOutcome, seen: set[str], log: Callable[[str], None]) -> None:
     """Warn (once per host) when a worker runs another maup-mj version than the driver."""
-    from maup_mj import __version__
-
     host = str(outcome.resources.get("host", "?"))
     version = outcome.resources.get("maup_mj_version")
     if version is not None and version != __version__ and host not in seen:

@@ -34,8 +34,9 @@ from maup_mj.distributed.runners import eval_config
 from maup_mj.distributed.trial import Trial
 from maup_mj.options import ScenarioOptions
 from maup_mj.params import BOUNDARY_RULES, POWER_SETS
+from maup_mj.registry import policy_names
 from maup_mj.task import BACKEND_NAMES
-from maup_mj.train.trainer import Args
+from maup_mj.train.trainer import Args, make_config
 
 KEY_FORMAT = 1
 """Version of the canonical form hashed into trial keys (bump to invalidate old results)."""
@@ -317,8 +318,6 @@ class TrainTrialOptions(Args):
 
 
 def _check_train(options: TrainTrialOptions) -> None:
-    from maup_mj.train.trainer import make_config
-
     make_config(options)  # the scenario must be valid before anything runs
 
 
@@ -358,14 +357,10 @@ def _eval_config(options: EvalOptions) -> Any:
 
 
 def _is_policy_name(spec: str) -> bool:
-    from maup_mj.registry import policy_names
-
     return spec in policy_names()
 
 
 def _check_eval(options: EvalOptions) -> None:
-    from maup_mj.registry import policy_names
-
     _eval_config(options)
     if not _is_policy_name(options.policy) and not Path(options.policy).is_file():
         raise ValueError(

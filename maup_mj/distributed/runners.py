@@ -11,7 +11,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from maup_mj.evaluation import evaluate
 from maup_mj.options import ScenarioOptions
+from maup_mj.registry import load_policy
 
 FINAL_EVAL_OPTIONS = ("final_episodes", "final_seed", "final_checkpoint", "final_backend")
 """Options of a train trial that set the evaluation after training."""
@@ -29,9 +31,6 @@ def run_eval_trial(options: dict[str, Any], work_dir: Path) -> dict[str, Any]:
         The dict of :func:`maup_mj.evaluation.evaluate` (energy_j [J], bound_j [J], ratio,
         out_of_area, per-episode energies, settings, ...).
     """
-    from maup_mj.evaluation import evaluate
-    from maup_mj.registry import load_policy
-
     config = eval_config(options)
     policy = load_policy(options["policy"], config)
     return evaluate(policy, config, options["backend"], options["episodes"], options["seed"])
@@ -46,7 +45,7 @@ def run_train_trial(options: dict[str, Any], work_dir: Path) -> dict[str, Any]:
         train_episodes, train_updates, best_eval_ratio and final_eval_ratio (the last and
         the best in-training evaluation).
     """
-    from maup_mj.evaluation import evaluate
+    # deferred: imports torch, numba
     from maup_mj.train.checkpoint import CheckpointPolicy
     from maup_mj.train.trainer import Args, train
 

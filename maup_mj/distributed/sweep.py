@@ -39,7 +39,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from maup_mj.distributed.executors import EXECUTORS, run_trials
+from maup_mj.distributed.executors import EXECUTORS, find_finished, run_trials
+from maup_mj.distributed.report import plot_sweep, write_results_csv
 from maup_mj.distributed.trial import Trial
 
 SWEEP_KEYS = ("name", "description", "kind", "seeds", "grid")
@@ -160,6 +161,7 @@ def parse_sweep(data: Mapping[str, Any], source: Path) -> Sweep:
 
 
 def _check_top_level_keys(data: Mapping[str, Any], where: str) -> None:
+    # deferred: imports torch, numba
     from maup_mj.distributed.kinds import TRIAL_KINDS
 
     valid = sorted((*SWEEP_KEYS, *TRIAL_KINDS))
@@ -350,9 +352,6 @@ def _terminate(signum: int, frame: object) -> None:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from maup_mj.distributed.executors import find_finished
-    from maup_mj.distributed.report import plot_sweep, write_results_csv
-
     sweep = load_sweep(args.file)
     out = args.out or Path("runs") / sweep.name
     if args.dry_run:

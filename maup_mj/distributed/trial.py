@@ -28,6 +28,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from maup_mj import __version__
+
 MAX_RETURNED_BYTES = 256 * 2**20
 """Most bytes of trial output shipped back to the driver; larger files stay behind (listed)."""
 INPUTS_FOLDER = "_inputs"
@@ -224,8 +226,6 @@ def execute_trial(trial: Trial) -> TrialOutcome:
 
 
 def _package_version() -> str:
-    from maup_mj import __version__
-
     return __version__
 
 

@@ -16,9 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from maup_mj.params import MAUPConfig
 from maup_mj.reporting import read_csv_rows
 from maup_mj.reproduce.budgets import BASE_SCENARIO, PAPER_STABLE_EPISODES, Budget
 from maup_mj.reproduce.plan import BASELINE_POLICIES, FIGURE_AXES, TRAINED, Plan
+from maup_mj.task import BatchedMAUPEnv
 
 STABLE_TOLERANCE = 0.005
 """Table II: a run is stable from the first in-training evaluation after which every
@@ -250,8 +252,7 @@ def base_ratios(stage2: Plan, results: dict[str, Any]) -> dict[str, float]:
 # --------------------------------------------------------------------- Table II
 def _model_sizes() -> dict[str, Any]:
     """:func:`maup_mj.train.size.size_table` of one UAV's actor at M = 2 (kinematic)."""
-    from maup_mj.params import MAUPConfig
-    from maup_mj.task import BatchedMAUPEnv
+    # deferred: imports torch
     from maup_mj.train.size import size_table
 
     env = BatchedMAUPEnv(MAUPConfig(), n_worlds=1, backend="kinematic")

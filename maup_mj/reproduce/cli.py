@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 
 import maup_mj.reproduce
+from maup_mj.distributed import add_executor_arguments
+from maup_mj.distributed.executors import find_finished
 from maup_mj.reproduce.budgets import (
     BACKEND_CHOICES,
     BUDGETS,
@@ -26,8 +28,6 @@ def _description() -> str:
 
 def add_reproduce_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj reproduce``."""
-    from maup_mj.distributed import add_executor_arguments
-
     parser = subparsers.add_parser(
         "reproduce",
         help="regenerate the paper's Figs. 3-8 and Table II (CSV + PNG) on either backend",
@@ -93,8 +93,6 @@ def _command_line(args: argparse.Namespace, budget: Budget) -> str:
 
 def _dry_run(budget: Budget, work: Path) -> int:
     """Print every training trial of stage 1 and whether ``work`` holds its result."""
-    from maup_mj.distributed.executors import find_finished
-
     plan = training_plan(budget)
     for trial in plan.trials.values():
         done = work.is_dir() and find_finished(work, trial) is not None

@@ -138,6 +138,7 @@ def _sweep_runs(budget: Budget) -> Iterator[Run]:
 
 def training_plan(budget: Budget) -> Plan:
     """Stage 1: every kinematic training run, each with the figures it serves."""
+    # deferred: imports torch, numba
     from maup_mj.distributed import make_trial
 
     plan = Plan()

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from maup_mj.distributed import run_trials, write_results_csv
 from maup_mj.interrupt import EXIT_INTERRUPTED, install_terminate_handler
 from maup_mj.reporting import write_csv
 from maup_mj.reproduce.budgets import Budget
@@ -54,8 +55,6 @@ def _run_stage(
     log: Callable[[str], None],
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the trials of ``plan``; returns the results by key and the stage's timing row."""
-    from maup_mj.distributed import run_trials
-
     trials = list(plan.trials.values())
     log(f"reproduce: stage {name}: {len(trials)} trials (work folder {work})")
     started = time.perf_counter()
@@ -151,8 +150,6 @@ def reproduce(
         ``tables`` (:func:`~maup_mj.reproduce.figures.write_figures`), ``timing`` (the rows
         of ``timing.csv``) and ``failed`` (trials that failed).
     """
-    from maup_mj.distributed import write_results_csv
-
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     started = time.perf_counter()
     stage1 = training_plan(budget)

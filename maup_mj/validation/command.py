@@ -7,8 +7,13 @@ import shlex
 import sys
 from pathlib import Path
 
+from maup_mj import atomic
+from maup_mj.cli_common import print_json
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
-from maup_mj.params import POWER_SETS
+from maup_mj.params import FITTED_POWER_FILE, POWER_SETS
+from maup_mj.surrogate import calibration_path
+from maup_mj.validation import ladder as ladder_module
+from maup_mj.validation.ladder_report import write_ladder_report
 
 DEFAULT_OUT = Path("reports/energy-validation")
 
@@ -84,9 +89,7 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
 
 def run_validate_energy(args: argparse.Namespace) -> int:
     """Handler of ``maup-mj validate-energy``: 0 if the pipeline checks pass, 1 otherwise."""
-    from maup_mj.surrogate import calibration_path
-    from maup_mj.validation import ladder as ladder_module
-    from maup_mj.validation.ladder_report import write_ladder_report
+    # deferred: imports mujoco
     from maup_mj.validation.pipeline import run_validation
     from maup_mj.validation.settings import ValidationSettings
 
@@ -94,9 +97,6 @@ def run_validate_energy(args: argparse.Namespace) -> int:
         ladder_module.LadderSettings.quick() if args.quick else ladder_module.LadderSettings()
     )
     if args.fit_params:
-        from maup_mj import atomic
-        from maup_mj.params import FITTED_POWER_FILE
-
         command = "maup-mj validate-energy --fit-params" + (" --quick" if args.quick else "")
         record = ladder_module.fitted_params_record(ladder_settings, command)
         atomic.write_json(FITTED_POWER_FILE, record)
@@ -106,8 +106,6 @@ def run_validate_energy(args: argparse.Namespace) -> int:
         )
         return 0
     if args.json:
-        from maup_mj.cli_common import print_json
-
         ladder = ladder_module.run_ladder(ladder_settings)
         if args.out != DEFAULT_OUT:
             write_ladder_report(ladder, args.out, _ladder_command(args))

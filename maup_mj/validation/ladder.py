@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from maup_mj.bemt import hover_point
 from maup_mj.energy import propulsion_power_w, slot_energy_j
 from maup_mj.params import (
     DEFAULT_ROTOR_MODEL,
@@ -38,6 +39,9 @@ from maup_mj.params import (
     MAUPConfig,
     PowerParams,
 )
+from maup_mj.propeller import load_propeller
+from maup_mj.propulsion import Propulsion
+from maup_mj.validation.rotor_checks import dynbem_check, measured_coefficient_check
 
 if TYPE_CHECKING:
     from maup_mj.backend import SlotResult
@@ -108,6 +112,7 @@ def flight_backend(
         **options: Further :class:`MujocoBackend` arguments (rotor model, control rate, a_max,
             gains, wind).
     """
+    # deferred: imports mujoco
     from maup_mj.mujoco_backend import MujocoBackend
 
     base = MAUPConfig() if config is None else config
@@ -396,8 +401,6 @@ def _vehicle():
 
 def _vehicle_propulsion():
     """The bemt propulsion unit of the MJCF vehicle (hover thrust m g / n from the model)."""
-    from maup_mj.propulsion import Propulsion
-
     return Propulsion.default(PAPER_POWER.air_density_kgpm3, _vehicle().hover_thrust_n)
 
 
@@ -406,9 +409,6 @@ def consistency_checks(models: dict[str, Any]) -> list[dict[str, Any]]:
     bemt rotor's hover shaft power = the propeller's hover point solved by the BEMT itself."""
     checks = []
     if "bemt" in models and models["bemt"]["hover_shaft_power_w"] is not None:
-        from maup_mj.bemt import hover_point
-        from maup_mj.propeller import load_propeller
-
         propulsion = _vehicle_propulsion()
         point = hover_point(load_propeller(), propulsion.hover_thrust_n)
         expected = _vehicle().n_rotors * point.power_w
@@ -439,8 +439,6 @@ def independent_checks() -> list[dict[str, Any]]:
     The dynbem comparison runs when the optional ``dynbem`` package is installed (the
     ``validation`` extra); otherwise it is listed with ``max_error_pct`` None and a note.
     """
-    from maup_mj.validation.rotor_checks import dynbem_check, measured_coefficient_check
-
     checks, _ = measured_coefficient_check()
     try:
         import dynbem  # noqa: F401

@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from maup_mj.cli_common import add_scenario_arguments, config_from_args, seed_argument
 from maup_mj.video.episode import render_episode
 from maup_mj.video.settings import START_MODES, X264_PRESETS, VideoSettings, parse_size
 
 
 def add_render_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj render`` (see :func:`render_episode`)."""
-    from maup_mj.cli_common import add_scenario_arguments
-
     parser = subparsers.add_parser(
         "render",
         help="render one MuJoCo evaluation episode to an MP4 video with a JSON summary",
@@ -30,8 +29,6 @@ def add_render_command(subparsers: argparse._SubParsersAction) -> None:
 
 def _add_episode_arguments(parser: argparse.ArgumentParser) -> None:
     """--policy, --backend, --seed and --out."""
-    from maup_mj.cli_common import seed_argument
-
     parser.add_argument(
         "--policy",
         default="hover",
@@ -110,8 +107,6 @@ def _add_video_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_render_command(args: argparse.Namespace) -> int:
-    from maup_mj.cli_common import config_from_args
-
     settings = VideoSettings(
         fps=args.fps,
         speedup=args.speedup,

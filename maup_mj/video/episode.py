@@ -24,8 +24,10 @@ from maup_mj.camera_grid import GridLayout, resolve_cameras
 from maup_mj.energy import slot_energy_j
 from maup_mj.monitoring import TrafficMonitor
 from maup_mj.params import MAUPConfig, ScenarioParams
+from maup_mj.registry import load_policy
 from maup_mj.rendering import camera_names, select_gl_backend
 from maup_mj.scene import build_highway_arena
+from maup_mj.task import BatchedMAUPEnv
 from maup_mj.traffic import HighwayLayout, TrafficModel
 from maup_mj.vehicle import CAMERA_NAME
 from maup_mj.video.frames import FrameJob, FrameWorker
@@ -203,9 +205,6 @@ def render_episode(
             before the episode starts.
         maup_mj.rendering.GLBackendError: if no off-screen OpenGL backend works.
     """
-    from maup_mj.registry import load_policy
-    from maup_mj.task import BatchedMAUPEnv
-
     config = config or MAUPConfig()
     settings = settings or VideoSettings()
     scenario = config.scenario
