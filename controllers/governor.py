@@ -49,10 +49,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+from maup_mj.params import DEFAULT_WAYPOINT_MODE, WAYPOINT_MODES
 
-WAYPOINT_MODES: tuple[str, ...] = ("stop", "through")
-"""Waypoint modes of :class:`ReferenceGovernor` (see the module docstring)."""
+_jit = njit(cache=True, nogil=True, error_model="numpy")
 
 DEFAULT_ACCELERATION_LEAD_S = 0.15
 """Default acceleration preview [s]: about the lag from commanded to achieved acceleration of
@@ -417,7 +416,7 @@ class ReferenceGovernor:
     def __init__(
         self,
         n_drones: int,
-        mode: str = "stop",
+        mode: str = DEFAULT_WAYPOINT_MODE,
         acceleration_lead_s: float = DEFAULT_ACCELERATION_LEAD_S,
         through_speed_factor: float = DEFAULT_THROUGH_SPEED_FACTOR,
         gentle_distance_m: float = DEFAULT_GENTLE_DISTANCE_M,

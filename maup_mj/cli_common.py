@@ -12,7 +12,13 @@ from typing import Any
 
 from maup_mj.finite import check_result
 from maup_mj.options import ScenarioOptions, option_info
-from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
+from maup_mj.params import (
+    DEFAULT_ROTOR_MODEL,
+    DEFAULT_WAYPOINT_MODE,
+    ROTOR_MODELS,
+    WAYPOINT_MODES,
+    MAUPConfig,
+)
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, slots: int | None = None) -> None:
@@ -116,8 +122,6 @@ def energy_model_kwargs(args: argparse.Namespace, config: MAUPConfig) -> dict[st
 
 def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--rotor-model`` and ``--waypoint-mode`` (MuJoCo backend only)."""
-    from maup_mj.controllers.governor import WAYPOINT_MODES
-
     parser.add_argument(
         "--rotor-model",
         choices=list(ROTOR_MODELS),
@@ -127,7 +131,7 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--waypoint-mode",
         choices=list(WAYPOINT_MODES),
-        default="stop",
+        default=DEFAULT_WAYPOINT_MODE,
         help="MuJoCo backend: 'stop' flies, then hovers on each waypoint; 'through' arrives at "
         "the waypoint at the slot end and carries on (default %(default)s)",
     )

@@ -12,9 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from maup_mj.controllers.governor import WAYPOINT_MODES
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
-from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
+from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, WAYPOINT_MODES, MAUPConfig
 
 
 def available_cores() -> int:

@@ -71,7 +71,7 @@ from maup_mj.mujoco_slot import (
     slot_result,
     waypoint_outcome,
 )
-from maup_mj.params import CONTROL_HZ, MAX_ACCEL_MPS2, PHYSICS, MAUPConfig
+from maup_mj.params import CONTROL_HZ, DEFAULT_WAYPOINT_MODE, MAX_ACCEL_MPS2, PHYSICS, MAUPConfig
 from maup_mj.propulsion import Propulsion
 from maup_mj.rotor_power import RotorPowerBuffers
 from maup_mj.swarm_model import SwarmModel, flight_disable_flags
@@ -152,7 +152,7 @@ class MujocoBackend(PicklableBackend):
         drones_per_model: int | None = DEFAULT_DRONES_PER_MODEL,
         power_every_physics_step: bool = False,
         threads: int | None = None,
-        waypoint_mode: str = "stop",
+        waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
         skip_unused_physics: bool = True,
     ) -> None:
         arguments.check_problem(config, n_worlds)

@@ -37,6 +37,14 @@ assumption) or following thrust as on a fixed-pitch propeller."""
 DEFAULT_ROTOR_MODEL = "bemt"
 """Rotor model of the MuJoCo backend unless one is given."""
 
+WAYPOINT_MODES: tuple[str, ...] = ("stop", "through")
+"""How the MuJoCo backend's waypoint governor flies a slot's hop (see
+:mod:`maup_mj.controllers.governor`): ``stop`` on the waypoint (the paper's "fly, then hover")
+or fly ``through`` it at cruise speed and continue from that state."""
+
+DEFAULT_WAYPOINT_MODE = "stop"
+"""Waypoint mode of the MuJoCo backend unless one is given."""
+
 BoundaryRule = Literal["terminate", "hover"]
 BOUNDARY_RULES: tuple[str, ...] = get_args(BoundaryRule)
 """Values of :attr:`ScenarioParams.boundary` (and of ``--boundary``)."""

@@ -38,7 +38,7 @@ import numpy as np
 from maup_mj import atomic
 from maup_mj.actions import encode_actions
 from maup_mj.baselines import OraclePolicy
-from maup_mj.params import MAUPConfig
+from maup_mj.params import DEFAULT_ROTOR_MODEL, DEFAULT_WAYPOINT_MODE, MAUPConfig
 
 DISTANCES_M = tuple(float(d) for d in np.arange(0.0, 40.01, 2.5))
 """Hop distances of the slot-energy curve [m] (scaled to d_max if it is not 40 m)."""
@@ -183,14 +183,18 @@ def _cached_curve(config: MAUPConfig, rotor_model: str, waypoint_mode: str) -> S
 
 
 def slot_energy_curve(
-    config: MAUPConfig, rotor_model: str = "bemt", waypoint_mode: str = "stop"
+    config: MAUPConfig,
+    rotor_model: str = DEFAULT_ROTOR_MODEL,
+    waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
 ) -> SlotEnergyCurve:
     """The measured slot-energy curve for ``config``'s speed, slot and power set."""
     return _cached_curve(config, rotor_model, waypoint_mode)
 
 
 def physics_bound_j(
-    config: MAUPConfig, rotor_model: str = "bemt", waypoint_mode: str = "stop"
+    config: MAUPConfig,
+    rotor_model: str = DEFAULT_ROTOR_MODEL,
+    waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
 ) -> float:
     """Lowest episode energy of all UAVs of one world on the physics stack [J] (see above)."""
     _, energy = slot_energy_curve(config, rotor_model, waypoint_mode).best

@@ -25,7 +25,7 @@ import numpy as np
 
 from maup_mj import atomic, reporting, task
 from maup_mj.evaluation import evaluate
-from maup_mj.params import MAUPConfig
+from maup_mj.params import DEFAULT_WAYPOINT_MODE, WAYPOINT_MODES, MAUPConfig
 from maup_mj.physics_bound import _physics_source_hash
 from maup_mj.registry import load_policy
 from maup_mj.reporting import fmt, markdown_table
@@ -49,7 +49,7 @@ def _interval(values: list[float]) -> tuple[float, float]:
 
 
 def _evaluate(
-    spec: str, config: Any, backend: str, episodes: int, waypoint_mode: str = "stop"
+    spec: str, config: Any, backend: str, episodes: int, waypoint_mode: str = DEFAULT_WAYPOINT_MODE
 ) -> dict[str, Any]:
     physics = {"waypoint_mode": waypoint_mode} if backend == "mujoco" else None
     result = evaluate(
@@ -89,7 +89,7 @@ def run_report(
     speeds: list[float],
     episodes: int,
     progress: bool = True,
-    waypoint_mode: str = "stop",
+    waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
     cache: Path | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate every checkpoint under ``runs`` and the baselines at each speed (Random with the
@@ -238,7 +238,7 @@ def _markdown(
     command: str,
     episodes: int,
     runs: list[dict[str, Any]],
-    waypoint_mode: str = "stop",
+    waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
 ) -> str:
     lines = [
         "# Physics-trained against kinematic-trained policies",
@@ -300,7 +300,7 @@ def write_report(
     command: str,
     episodes: int,
     runs: list[dict[str, Any]] | None = None,
-    waypoint_mode: str = "stop",
+    waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
 ) -> None:
     """``results.csv``, ``training.csv``, ``results.png`` and ``README.md`` in ``out``."""
     folder = atomic.ensure_folder(out, option="--out")
@@ -316,7 +316,6 @@ def write_report(
 def add_physics_report_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj physics-report``."""
     # deferred: imports numba
-    from maup_mj.controllers.governor import WAYPOINT_MODES
 
     parser = subparsers.add_parser(
         "physics-report",
@@ -344,7 +343,7 @@ def add_physics_report_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--waypoint-mode",
         choices=list(WAYPOINT_MODES),
-        default="stop",
+        default=DEFAULT_WAYPOINT_MODE,
         help="waypoint mode of every MuJoCo evaluation (default %(default)s)",
     )
     parser.set_defaults(func=_run)
@@ -370,7 +369,11 @@ def _run(args: argparse.Namespace) -> int:
             str(args.episodes),
             "--out",
             shlex.quote(args.out.as_posix()),
-            *(["--waypoint-mode", args.waypoint_mode] if args.waypoint_mode != "stop" else []),
+            *(
+                ["--waypoint-mode", args.waypoint_mode]
+                if args.waypoint_mode != DEFAULT_WAYPOINT_MODE
+                else []
+            ),
         ]
     )
     runs = training_summary(args.runs, args.speeds)

@@ -5,7 +5,6 @@ import argparse
 from dataclasses import dataclass, fields
 
 import pytest
-from maup_mj.controllers.governor import WAYPOINT_MODES
 
 from maup_mj.cli import build_parser, main
 from maup_mj.cli_common import add_option_arguments, add_scenario_arguments, config_from_args
@@ -14,6 +13,7 @@ from maup_mj.params import (
     BOUNDARY_RULES,
     POWER_SET_NAMES,
     ROTOR_MODELS,
+    WAYPOINT_MODES,
     ZENG_POWER,
     MAUPConfig,
     ScenarioParams,

@@ -12,12 +12,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from maup_mj.controllers.governor import WAYPOINT_MODES
 from maup_mj.train.ddpg import LEARNERS
 from maup_mj.train.maddpg import MADDPG, LearnerParams
 
 from maup_mj.options import ScenarioOptions
-from maup_mj.params import DEFAULT_ROTOR_MODEL, ROTOR_MODELS, MAUPConfig
+from maup_mj.params import (
+    DEFAULT_ROTOR_MODEL,
+    DEFAULT_WAYPOINT_MODE,
+    ROTOR_MODELS,
+    WAYPOINT_MODES,
+    MAUPConfig,
+)
 
 DEFAULT_WORLDS = {"kinematic": 16, "mujoco": 8}
 """Parallel worlds per environment step when ``--worlds`` is not given."""
@@ -53,7 +58,7 @@ class Args(ScenarioOptions):
     """slot dynamics: 'kinematic' (eq. 5) or 'mujoco' (physics)"""
     rotor_model: str = DEFAULT_ROTOR_MODEL
     """rotor physics of the MuJoCo backend (see docs/physics.md)"""
-    waypoint_mode: str = "stop"
+    waypoint_mode: str = DEFAULT_WAYPOINT_MODE
     """MuJoCo backend: 'stop' flies, then hovers on each waypoint; 'through' arrives at the
     waypoint at the slot end and carries on"""
     worlds: int | None = None

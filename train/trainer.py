@@ -46,7 +46,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from maup_mj.controllers.governor import WAYPOINT_MODES
 from maup_mj.train.arguments import add_dataclass_arguments, dataclass_from_namespace
 from maup_mj.train.buffer import ReplayBuffer
 from maup_mj.train.checkpoint import load_checkpoint, make_checkpoint, save_checkpoint
@@ -78,7 +77,7 @@ from maup_mj.train.warm_start import initialise_from
 from maup_mj.atomic import ensure_folder, write_json
 from maup_mj.interrupt import Interrupted, StopRequest
 from maup_mj.options import SCENARIO_OPTIONS
-from maup_mj.params import ROTOR_MODELS, MAUPConfig
+from maup_mj.params import ROTOR_MODELS, WAYPOINT_MODES, MAUPConfig
 from maup_mj.task import BatchedMAUPEnv
 
 __all__ = ["RUN_FILES", "Args", "add_train_command", "make_config", "train"]
