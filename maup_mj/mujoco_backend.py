@@ -357,6 +357,20 @@ class MujocoBackend(PicklableBackend):
         _, thrust = self._rotor_sensors()
         return np.array(thrust).reshape(self.n_worlds, self.n_uavs, self.vehicle.n_rotors)
 
+    def rotor_inflow_mps(self) -> np.ndarray:
+        """Hub air velocities in the rotor frames at the latest power sample, (B, M, 4, 3)
+        [m/s] (a copy; momentum rotor models, which read them from the velocimeters)."""
+        if self.bemt:
+            raise ValueError("the bemt rotor's inflow is computed in the slot loop, not measured")
+        hub, _ = self._rotor_sensors()
+        return np.array(hub).reshape(self.n_worlds, self.n_uavs, self.vehicle.n_rotors, 3)
+
+    def induced_velocities_mps(self) -> np.ndarray:
+        """Induced velocity of every rotor at the latest power sample, (B, M, 4) [m/s] (a copy;
+        momentum rotor models, the warm start of the next sample's Newton step)."""
+        shape = (self.n_worlds, self.n_uavs, self.vehicle.n_rotors)
+        return np.array(self._induced_guess).reshape(shape)
+
     def slot_energy(self) -> SlotEnergy:
         """Energy spent since the current slot started, each term (B, M) [J] (see
         :class:`SlotEnergy`; callable from an observer, see :meth:`fly_slot`)."""

@@ -252,12 +252,12 @@ def test_40m_hop_energy_against_the_kinematic_model(hop_40m) -> None:
 
 def test_warm_started_induced_velocity_matches_a_cold_solve(hop_40m) -> None:
     backend, _ = hop_40m
-    hub, thrust = backend._rotor_sensors()
+    hub, thrust = backend.rotor_inflow_mps(), backend.rotor_thrusts_n()
     cold = RotorPowerModel.from_params(
         PAPER_POWER, hover_thrust_n=backend.vehicle.hover_thrust_n, newton_steps=50
     ).induced_velocity_mps(thrust, hub[..., 2], np.hypot(hub[..., 0], hub[..., 1]))
     # One warm-started Newton step per sample (PhysicsParams.induced_newton_steps) tracks the root to 1e-4.
-    np.testing.assert_allclose(backend._induced_guess, cold, rtol=1e-3)
+    np.testing.assert_allclose(backend.induced_velocities_mps(), cold, rtol=1e-3)
 
 
 def test_energy_audit_thrust_work_equals_mechanical_energy_plus_drag() -> None:
