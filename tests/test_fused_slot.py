@@ -8,6 +8,7 @@ is checked against the NumPy oracle in tests/test_compiled.py.
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 from maup_mj.controllers.gains import AttitudeGains, ControllerGains
@@ -167,9 +168,12 @@ def _diverge(poison: list[tuple[int, int]], gains: ControllerGains | None = None
     """The error message of a slot whose drones (world, drone) in ``poison`` get NaN speed."""
     backend = MujocoBackend(TWO_UAVS, 3, drones_per_model=2, gains=gains)
     start = backend.reset(np.full((3, 2, 2), 100.0) + np.arange(2)[:, None] * 20.0)
-    for world, drone in poison:
-        chunk = backend._chunks[world]
-        chunk.data.qvel[chunk.swarm.qvel_index[0, drone, 1]] = np.nan
+    for world, drone in poison:  # one world per physics model here
+        model, data = backend.models[world], backend.datas[world]
+        body = mujoco.mj_name2id(
+            model, mujoco.mjtObj.mjOBJ_BODY, f"world_{world}/drone_{drone}/quadrotor"
+        )
+        data.qvel[model.jnt_dofadr[model.body_jntadr[body]] + 1] = np.nan
     target = start[..., :2] + (10.0 if gains is not None else 0.0)
     with pytest.raises(SimulationDivergedError) as error:
         backend.fly_slot(target, np.ones((3, 2), dtype=bool))
