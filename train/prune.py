@@ -53,7 +53,7 @@ from torch.nn.utils import prune
 from maup_mj.atomic import ensure_folder
 from maup_mj.params import MAUPConfig
 from maup_mj.reporting import new_figure, save_figure, write_csv
-from maup_mj.task import BatchedMAUPEnv
+from maup_mj.task import BACKEND_NAMES, BatchedMAUPEnv
 
 SCHEDULES = ("oneshot", "gradual")
 SCOPES = ("layer", "global")
@@ -471,7 +471,7 @@ def add_prune_command(subparsers: argparse._SubParsersAction) -> None:
     add_dataclass_arguments(
         parser,
         PruneArgs,
-        choices={"schedule": SCHEDULES, "scope": SCOPES, "backend": ("kinematic", "mujoco")},
+        choices={"schedule": SCHEDULES, "scope": SCOPES, "backend": BACKEND_NAMES},
     )
     parser.set_defaults(func=_run_prune)
 

@@ -27,7 +27,7 @@ import torch
 from maup_mj.train.networks import PAPER_HIDDEN_WIDTHS, Actor, Critic
 
 from maup_mj.params import MAUPConfig
-from maup_mj.task import BatchedMAUPEnv
+from maup_mj.task import BACKEND_NAMES, BatchedMAUPEnv
 
 PAPER_SIZE_RATIOS = {128: 11.89, 64: 3.79, 32: 1.63, 16: 1.0}
 """Table II of the paper: model size relative to the 16-neuron model."""
@@ -293,7 +293,7 @@ def add_size_command(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--backend",
-        choices=["kinematic", "mujoco"],
+        choices=list(BACKEND_NAMES),
         default="kinematic",
         help="backend whose observation size is used (default %(default)s)",
     )

@@ -23,6 +23,7 @@ from maup_mj.params import (
     WAYPOINT_MODES,
     MAUPConfig,
 )
+from maup_mj.task import BACKEND_NAMES
 
 DEFAULT_WORLDS = {"kinematic": 16, "mujoco": 8}
 """Parallel worlds per environment step when ``--worlds`` is not given."""
@@ -186,7 +187,7 @@ def _check_choices(args: Args) -> None:
     """Raise ValueError for an algorithm, backend or physics option that does not exist."""
     choices: tuple[tuple[str, Any], ...] = (
         ("algo", sorted(LEARNERS)),
-        ("backend", sorted(DEFAULT_WORLDS)),
+        ("backend", BACKEND_NAMES),
         ("rotor_model", ROTOR_MODELS),
         ("waypoint_mode", WAYPOINT_MODES),
     )

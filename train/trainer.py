@@ -71,14 +71,14 @@ from maup_mj.train.resume import (
     save_replay,
 )
 from maup_mj.train.run_log import RunLogs, round_row
-from maup_mj.train.train_args import DEFAULT_WORLDS, Args, make_config, make_learner
+from maup_mj.train.train_args import Args, make_config, make_learner
 from maup_mj.train.warm_start import initialise_from
 
 from maup_mj.atomic import ensure_folder, write_json
 from maup_mj.interrupt import Interrupted, StopRequest
 from maup_mj.options import SCENARIO_OPTIONS
 from maup_mj.params import ROTOR_MODELS, WAYPOINT_MODES, MAUPConfig
-from maup_mj.task import BatchedMAUPEnv
+from maup_mj.task import BACKEND_NAMES, BatchedMAUPEnv
 
 __all__ = ["RUN_FILES", "Args", "add_train_command", "make_config", "train"]
 """What this module offers; :class:`Args` and :func:`make_config` live in
@@ -403,7 +403,7 @@ def add_train_command(subparsers: argparse._SubParsersAction) -> None:
         skip=SCENARIO_OPTIONS,
         choices={
             "algo": sorted(LEARNERS),
-            "backend": sorted(DEFAULT_WORLDS),
+            "backend": list(BACKEND_NAMES),
             "rotor_model": list(ROTOR_MODELS),
             "waypoint_mode": list(WAYPOINT_MODES),
         },

@@ -9,10 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from maup_mj.params import ScenarioParams
+from maup_mj.task import BACKEND_NAMES
 
 BASE_SCENARIO = ScenarioParams()
 """The paper's base setting (M UAVs, speed V): every sweep of a budget includes it."""
-BACKEND_CHOICES = ("kinematic", "mujoco", "both")
+BACKEND_CHOICES = (*BACKEND_NAMES, "both")
 """Values of ``--backend``."""
 PAPER_STABLE_EPISODES = {128: 9000, 64: 11000, 32: 15000, 16: 20000}
 """Table II of the paper: episodes to a stable reward per hidden width."""

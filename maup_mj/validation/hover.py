@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from maup_mj.mujoco_backend import MujocoBackend
-from maup_mj.params import MAUPConfig, power_params
+from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig
 from maup_mj.validation.rows import Row
 from maup_mj.validation.settings import ValidationSettings
 
@@ -63,7 +63,7 @@ def run_hover(settings: ValidationSettings) -> HoverResult:
     ideal = ideal_hover_power_w(
         vehicle.weight_n, power.air_density_kgpm3, vehicle.rotor_disc_area_m2
     )
-    other = {name: power_params(name) for name in ("paper", "zeng")}
+    other = {published.name: published for published in (PAPER_POWER, ZENG_POWER)}
     summary: Row = {
         "duration_s": settings.hover_s,
         "measured_power_w": measured,

@@ -36,6 +36,7 @@ from maup_mj.params import (
     DEFAULT_ROTOR_MODEL,
     PAPER_POWER,
     ROTOR_MODELS,
+    WAYPOINT_MODES,
     MAUPConfig,
     PowerParams,
 )
@@ -282,7 +283,7 @@ def turn_ratios(rotor_model: str, speed_mps: float, power: PowerParams) -> list[
     The ratio is the second slot's energy over its eq. 5 energy.
     """
     rows = []
-    for mode in ("stop", "through"):
+    for mode in WAYPOINT_MODES:
         angles = [math.radians(a) for a in TURN_ANGLES_DEG]
         backend = flight_backend(speed_mps, mode, len(angles), rotor_model=rotor_model)
         first = np.array([[40.0, 0.0]] * len(angles))
