@@ -46,8 +46,14 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from maup_mj import induced_velocity as induced_velocity_module
+from maup_mj import propeller as propeller_module
 from maup_mj.induced_velocity import induced_velocity
+from maup_mj.numba_cache import drop_stale_cache
 from maup_mj.propeller import Propeller, PropellerGeometry, polar_at
+
+# The solver calls numba functions of these modules.
+drop_stale_cache(__file__, [induced_velocity_module.__file__, propeller_module.__file__])
 
 SEA_LEVEL_DENSITY_KGPM3 = 1.225
 

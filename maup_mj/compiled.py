@@ -37,7 +37,16 @@ import math
 import numpy as np
 from numba import njit
 
-from maup_mj import bemt, bemt_step, fused_state, mj_step_call, motor, rotor_power
+from maup_mj import (
+    bemt,
+    bemt_step,
+    fused_state,
+    induced_velocity,
+    mj_step_call,
+    motor,
+    propeller,
+    rotor_power,
+)
 from maup_mj.bemt_step import bemt_physics_step
 from maup_mj.controllers import cascade, cascade_data, governor
 from maup_mj.controllers.cascade import (
@@ -64,38 +73,13 @@ from maup_mj.fused_state import (
     SlotTotals,
 )
 from maup_mj.mj_step_call import call_mj_step_intrinsic
+from maup_mj.numba_cache import drop_stale_cache
 from maup_mj.rotor_power import rotor_power_kernel
 
-
-def _drop_stale_kernel_cache() -> None:
-    """Delete this module's numba cache when a module its kernels inline has changed.
-
-    numba keys a cached kernel on its own source file only, so after an edit (or a pull) of
-    the governor, cascade, BEMT, motor, rotor power or fused-state module the fused loop would
-    keep running the old code. The
-    hash of those sources is kept next to the cache; a mismatch removes this module's entries.
-    """
-    import hashlib
-    from pathlib import Path
-
-    digest = hashlib.sha256()
-    inlined = (governor, cascade, cascade_data, bemt, bemt_step, motor, rotor_power)
-    for module in (*inlined, fused_state, mj_step_call):
-        digest.update(Path(module.__file__).read_bytes())
-    cache = Path(__file__).resolve().parent / "__pycache__"
-    stamp = cache / "compiled.dependencies.sha256"
-    try:
-        if stamp.exists() and stamp.read_text() == digest.hexdigest():
-            return
-        for entry in cache.glob("compiled.*.nb[ic]"):
-            entry.unlink(missing_ok=True)
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(digest.hexdigest())
-    except OSError:
-        pass  # a read-only install: numba then does not cache here either
-
-
-_drop_stale_kernel_cache()
+# The fused loop calls or inlines numba functions of these modules (see maup_mj.numba_cache).
+_CALLED_MODULES = (governor, cascade, cascade_data, bemt, bemt_step, motor, rotor_power)
+_USED_MODULES = (fused_state, mj_step_call, induced_velocity, propeller)
+drop_stale_cache(__file__, [module.__file__ for module in (*_CALLED_MODULES, *_USED_MODULES)])
 
 # error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
 _jit = njit(cache=True, nogil=True, error_model="numpy")

@@ -369,3 +369,23 @@ def test_cascade_runs_as_plain_python(tmp_path) -> None:
         results.append(np.load(path))
     np.testing.assert_allclose(results[0], results[1], rtol=1e-12, atol=1e-12)
     assert np.all(np.isfinite(results[1]))
+
+
+def test_a_kernel_cache_is_dropped_when_a_called_module_changes(tmp_path) -> None:
+    from maup_mj.numba_cache import drop_stale_cache
+
+    kernel, helper = tmp_path / "kernels.py", tmp_path / "helper.py"
+    kernel.write_text("x = 1\n")
+    helper.write_text("y = 1\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+
+    def cached_entries() -> list[str]:
+        (cache / "kernels.f-1.py311.nbi").touch()  # what numba would have written
+        drop_stale_cache(str(kernel), [str(helper)])
+        return sorted(path.name for path in cache.glob("kernels.*.nbi"))
+
+    assert cached_entries() == []  # first import: no stamp yet, so nothing is trusted
+    assert cached_entries() == ["kernels.f-1.py311.nbi"]  # unchanged helper: kept
+    helper.write_text("y = 2\n")
+    assert cached_entries() == []  # the helper changed: dropped
