@@ -511,7 +511,7 @@ def check_governed_control(
     out_thrust: np.ndarray,
     diagnostics: CascadeDiagnostics,
 ) -> int:
-    """Number of drones N after checking every shape :func:`governed_control_rows` indexes.
+    """Number of drones N after checking every shape :func:`governed_control_kernel` indexes.
 
     Raises:
         ValueError: An array does not have N rows or its expected columns.
@@ -523,45 +523,6 @@ def check_governed_control(
     if not_shape(governor.position_m, n, 3):
         raise ValueError("governor must have N rows")
     return n
-
-
-@_jit
-def governed_control_rows(
-    governor: GovernorState,
-    t_s: float,
-    period_s: float,
-    lead_s: float,
-    through_speed_factor: float,
-    position: np.ndarray,
-    velocity: np.ndarray,
-    quat: np.ndarray,
-    omega: np.ndarray,
-    yaw_ref: np.ndarray,
-    params: CascadeParams,
-    memory: CascadeMemory,
-    out_reference: ReferenceSample,
-    out_thrust: np.ndarray,
-    diagnostics: CascadeDiagnostics,
-) -> None:
-    """:func:`governed_control_kernel` without its shape checks.
-
-    For a caller that runs many control periods on the same arrays and has checked them
-    once with :func:`check_governed_control` (the fused slot loop): the checks cost about as
-    much as the control step itself.
-    """
-    for i in range(position.shape[0]):
-        reference = governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor)
-        store_reference(out_reference, i, reference)
-        cascade_step(
-            params,
-            memory,
-            i,
-            state_row(position, velocity, quat, omega, i),
-            reference,
-            yaw_ref[i],
-            out_thrust,
-            diagnostics,
-        )
 
 
 @_jit
@@ -593,7 +554,16 @@ def governed_control_kernel(
         governor, position, velocity, quat, omega, yaw_ref, params, memory, out_reference,
         out_thrust, diagnostics,
     )  # fmt: skip
-    governed_control_rows(
-        governor, t_s, period_s, lead_s, through_speed_factor, position, velocity, quat,
-        omega, yaw_ref, params, memory, out_reference, out_thrust, diagnostics,
-    )  # fmt: skip
+    for i in range(position.shape[0]):
+        reference = governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor)
+        store_reference(out_reference, i, reference)
+        cascade_step(
+            params,
+            memory,
+            i,
+            state_row(position, velocity, quat, omega, i),
+            reference,
+            yaw_ref[i],
+            out_thrust,
+            diagnostics,
+        )

@@ -7,7 +7,7 @@ together with the loop over drones inside compiled code (docs/physics.md, "One s
 
 * the governor + cascade step is :func:`maup_mj.controllers.governor.governor_step` and
   :func:`maup_mj.controllers.cascade.cascade_step` (the loop of
-  :func:`~maup_mj.controllers.cascade.governed_control_rows`),
+  :func:`~maup_mj.controllers.cascade.governed_control_kernel`),
   taking the :class:`~maup_mj.controllers.cascade_data.CascadeParams`,
   :class:`~maup_mj.controllers.cascade_data.CascadeMemory`,
   :class:`~maup_mj.controllers.cascade_data.ReferenceSample` and
@@ -196,7 +196,7 @@ def _start_control_period(  # noqa: C901
     for i in range(n):
         for c in range(3):
             previous_m[i, c] = held_qpos[i, c]
-    # The loop of governed_control_rows, written out: passing the control tuples through one
+    # The loop of governed_control_kernel, written out: passing the control tuples through one
     # more inlined call costs more than the loop (measured), and the shapes were checked once
     # by _check_slot_arrays.
     position, velocity = held_qpos[:, 0:3], held_qvel[:, 0:3]
@@ -454,7 +454,7 @@ def fused_slot_kernel(
         index: The chunk's drones' MjData indices.
         mj_arrays: The chunk's MjData buffers.
         controller: The chunk's governor and cascade rows (see
-            :func:`maup_mj.controllers.cascade.governed_control_rows`, checked once per call).
+            :func:`maup_mj.controllers.cascade.cascade_step`, checked once per call).
         power: The chunk's rows of the momentum rotor power buffers (warm-started from
             the induced velocity; used unless ``bemt``).
         rotor: The blade-element rotors on their motors (used when ``bemt``).
