@@ -47,11 +47,6 @@ class XMixer:
         allocation = np.stack(
             [np.ones(4), r[:, 1], -r[:, 0], props.yaw_signs * props.yaw_moment_m], axis=0
         )
-        if np.linalg.matrix_rank(allocation) < 4:
-            raise ValueError(
-                f"rotor layout {r.tolist()} with yaw signs {props.yaw_signs.tolist()} gives a "
-                "singular allocation matrix"
-            )
         inverse = np.linalg.inv(allocation)
         self._thrust_max = props.thrust_max_n
         self._allocation_t = np.ascontiguousarray(allocation.T)  # (4 rotors, 4 wrench)
@@ -255,16 +250,7 @@ class NumpyCascadedPIDController:
         ref: ReferenceSample,
         yaw_ref_rad: float | np.ndarray = 0.0,
     ) -> ControlOutput:
-        """One controller step.
-
-        Args:
-            state: Measured state of the N drones.
-            ref: Reference sample for the same instant.
-            yaw_ref_rad: Heading reference [rad] about world z, scalar or (N,).
-
-        Returns:
-            Rotor thrust commands and diagnostics.
-        """
+        """One step of the same cascade, in NumPy (rotor thrusts and diagnostics)."""
         g = self._g
         rot = quaternion_to_matrix(state.quaternion_wxyz)
         omega = np.asarray(state.angular_velocity_radps, dtype=np.float64)
