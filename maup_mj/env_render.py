@@ -75,8 +75,6 @@ class MujocoFrameRenderer(FrameRenderer):
         self.world = world
         backend = world.backend
         source = backend.swarm
-        self._source_data = backend.data
-        self._source_qpos = np.asarray(source.qpos_index[0]).reshape(-1)
         self.traffic: Any = None
         if OVERVIEW_CAMERA in camera_names(backend.model):
             self.model, self.data, prefixes = backend.model, backend.data, source.prefixes[0]
@@ -114,7 +112,11 @@ class MujocoFrameRenderer(FrameRenderer):
         from maup_mj.scene import CHASE_CAMERA, point_chase_camera
 
         if self._target_qpos is not None:
-            self.data.qpos[self._target_qpos] = self._source_data.qpos[self._source_qpos]
+            backend = self.world.backend
+            world_0 = np.concatenate(
+                [backend.positions_m()[0], backend.orientations_wxyz()[0]], axis=-1
+            )
+            self.data.qpos[self._target_qpos] = world_0.reshape(-1)
             mujoco.mj_kinematics(self.model, self.data)
         if self.traffic is not None:
             self.traffic.apply(self.model, self.data, self.world.time_s)

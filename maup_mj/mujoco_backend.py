@@ -57,6 +57,7 @@ from maup_mj.momentum_rotor import RotorPowerModel
 from maup_mj.mujoco_chunks import (
     SlotLoopArrays,
     build_physics_chunks,
+    chunk_layouts,
     fused_chunk,
     reset_chunk,
     rotor_constants,
@@ -122,12 +123,16 @@ class MujocoBackend(PicklableBackend):
         waypoint_mode: ``"stop"`` (fly, then hover on the waypoint) or ``"through"`` (arrive
             at the waypoint at the slot end and carry on); see
             :mod:`maup_mj.controllers.governor`.
+        split_worlds: With fewer worlds than ``threads`` and no arena, split each world's
+            drones over ``threads`` physics models so that one world steps on every core
+            (bit-identical trajectories; ``data`` then holds only world 0's first drones).
 
     Attributes:
         swarm: Swarm model of the first physics chunk (all worlds when there is one chunk;
-            element names always carry the batch-wide world index).
+            element names always carry the batch-wide world and drone index).
         model: Its compiled model.
-        data: Its data (holds world 0, the one to render).
+        data: Its data (holds world 0, the one to render, unless ``split_worlds`` split it;
+            :meth:`positions_m` and :meth:`orientations_wxyz` read every chunk).
 
     Raises:
         ValueError: On a bad argument, or clocks that are not integer multiples of each other.
@@ -154,6 +159,7 @@ class MujocoBackend(PicklableBackend):
         threads: int | None = None,
         waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
         skip_unused_physics: bool = True,
+        split_worlds: bool = False,
     ) -> None:
         arguments.check_problem(config, n_worlds)
         arguments.check_positive("control_hz", control_hz, "Hz")
@@ -174,7 +180,8 @@ class MujocoBackend(PicklableBackend):
         self.n_worlds = int(n_worlds)
         self.n_uavs = config.scenario.n_uavs
         self._n = self.n_worlds * self.n_uavs
-        self._build_physics(drones_per_model, arena, camera_fovy_deg)
+        parts = threads if split_worlds and arena is None and self.n_worlds < threads else 1
+        self._build_physics(drones_per_model, arena, camera_fovy_deg, parts)
         self._set_clocks(control_hz, max_accel_mps2)
         self.wind_mps = wind
         self.power_every_physics_step = bool(power_every_physics_step)
@@ -193,14 +200,19 @@ class MujocoBackend(PicklableBackend):
     # -------------------------------------------------------------------------- construction
 
     def _build_physics(
-        self, drones_per_model: int | None, arena: object | None, camera_fovy_deg: float | None
+        self,
+        drones_per_model: int | None,
+        arena: object | None,
+        camera_fovy_deg: float | None,
+        parts_per_world: int,
     ) -> None:
         """The physics chunks and the first chunk's swarm, model and data."""
         worlds = arguments.worlds_per_chunk(
             self.n_worlds, self.n_uavs, drones_per_model, arena is not None
         )
+        layouts = chunk_layouts(self.n_worlds, self.n_uavs, worlds, parts_per_world)
         self._chunks = build_physics_chunks(
-            self.config, self.n_worlds, worlds, arena, camera_fovy_deg
+            self.config, self.n_worlds, layouts, arena, camera_fovy_deg
         )
         self.swarm: SwarmModel = self._chunks[0].swarm
         self.model: mujoco.MjModel = self.swarm.model

@@ -134,38 +134,79 @@ class FusedChunk:
     status: np.ndarray
 
 
+class ChunkLayout(NamedTuple):
+    """Which drones one physics chunk holds: whole worlds, or a run of one world's drones.
+
+    Attributes:
+        first_world: Batch-wide index of the chunk's first world.
+        n_worlds: Worlds in the chunk (1 when it holds part of a world).
+        first_drone: Index of the chunk's first drone in its world (0 for whole worlds).
+        n_drones: Drones per world in the chunk.
+    """
+
+    first_world: int
+    n_worlds: int
+    first_drone: int
+    n_drones: int
+
+
+def chunk_layouts(
+    n_worlds: int, n_uavs: int, worlds_per_chunk: int, parts_per_world: int = 1
+) -> list[ChunkLayout]:
+    """Whole worlds, ``worlds_per_chunk`` per chunk; or, with ``parts_per_world`` > 1, each
+    world's drones split into that many chunks of near-equal size (one world per chunk).
+
+    A drone's physics does not depend on which model holds it (no contact is possible between
+    drones; tests/test_mujoco_backend.py checks the layouts bit-identical), so any layout
+    flies the same trajectories; a split lets one world step on several cores.
+    """
+    if parts_per_world > 1:
+        parts = min(parts_per_world, n_uavs)
+        sizes = [n_uavs // parts + (1 if k < n_uavs % parts else 0) for k in range(parts)]
+        starts = np.cumsum([0, *sizes[:-1]])
+        return [
+            ChunkLayout(world, 1, int(start), size)
+            for world in range(n_worlds)
+            for start, size in zip(starts, sizes, strict=True)
+        ]
+    return [
+        ChunkLayout(first, min(worlds_per_chunk, n_worlds - first), 0, n_uavs)
+        for first in range(0, n_worlds, worlds_per_chunk)
+    ]
+
+
 def build_physics_chunks(
     config: MAUPConfig,
     n_worlds: int,
-    worlds_per_chunk: int,
+    layouts: list[ChunkLayout],
     arena: object | None,
     camera_fovy_deg: float | None,
 ) -> list[PhysicsChunk]:
-    """The chunks of ``n_worlds`` worlds, ``worlds_per_chunk`` each (the last one the rest).
+    """One chunk per layout (see :func:`chunk_layouts`), drones in batch order.
 
     Raises:
         ValueError: If the vehicle's centre of mass is not at its body origin.
     """
     chunks = []
-    first_world = 0
-    while first_world < n_worlds:
-        worlds = min(worlds_per_chunk, n_worlds - first_world)
-        # Each chunk's element names carry the batch-wide world index.
+    n_uavs = config.scenario.n_uavs
+    for layout in layouts:
+        # Each chunk's element names carry the batch-wide world and drone index.
         swarm = build_swarm(
-            worlds,
-            config.scenario.n_uavs,
+            layout.n_worlds,
+            layout.n_drones,
             config.power,
             arena=arena,
             camera_fovy_deg=camera_fovy_deg,
-            first_world=first_world,
+            first_world=layout.first_world,
             total_worlds=n_worlds,
+            first_drone=layout.first_drone,
         )
         # A diverging state must surface as an error, not as a silent MuJoCo reset.
         swarm.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         if np.any(swarm.model.body_ipos[swarm.body_ids.ravel()] != 0.0):
             raise ValueError("the vehicle's centre of mass must be at its body origin")
-        chunks.append(_physics_chunk(swarm, first_world * config.scenario.n_uavs))
-        first_world += worlds
+        offset = layout.first_world * n_uavs + layout.first_drone
+        chunks.append(_physics_chunk(swarm, offset))
     return chunks
 
 

@@ -277,6 +277,7 @@ def build_swarm(
     spacing_m: float = 2.0,
     first_world: int = 0,
     total_worlds: int | None = None,
+    first_drone: int = 0,
 ) -> SwarmModel:
     """Compose B worlds x M quadrotors (see the module docstring).
 
@@ -295,6 +296,9 @@ def build_swarm(
             models (names use the batch-wide world index ``first_world + b``).
         total_worlds: Worlds in that whole batch (default ``n_worlds``); the ``world_{b}/``
             part of the prefixes is left out only when it is 1.
+        first_drone: Index of this model's first drone in each of its worlds, for a world
+            split over several models (drones ``first_drone`` ... ``first_drone + n_uavs - 1``;
+            names use that index).
 
     Returns:
         The compiled swarm with its index arrays.
@@ -303,6 +307,7 @@ def build_swarm(
         ValueError: On bad counts, a bad field of view or a conflicting arena.
     """
     total_worlds = _checked_layout(n_worlds, n_uavs, first_world, total_worlds)
+    first_drone = _checked_first_drone(first_drone, n_worlds)
     if not isinstance(power, PowerParams):
         raise ValueError(f"power must be a PowerParams, got {type(power).__name__}")
     if not (np.isfinite(spacing_m) and spacing_m >= 0.0):
@@ -314,12 +319,16 @@ def build_swarm(
     _merge_options(parent, drone)
     parent.copy_during_attach = True
     prefixes = tuple(
-        tuple(drone_prefix(first_world + b, i, int(total_worlds)) for i in range(n_uavs))
+        tuple(
+            drone_prefix(first_world + b, first_drone + i, int(total_worlds)) for i in range(n_uavs)
+        )
         for b in range(n_worlds)
     )
     for b in range(n_worlds):
         for i in range(n_uavs):
-            frame = parent.worldbody.add_frame(pos=[spacing_m * i, spacing_m * b, 1.0])
+            frame = parent.worldbody.add_frame(
+                pos=[spacing_m * (first_drone + i), spacing_m * b, 1.0]
+            )
             parent.attach(drone, prefix=prefixes[b][i], frame=frame)
     model = parent.compile()
 
@@ -338,6 +347,15 @@ def build_swarm(
         **indices,
         **_imu_indices(model, flat, shape),
     )
+
+
+def _checked_first_drone(first_drone: int, n_worlds: int) -> int:
+    """Check :func:`build_swarm`'s ``first_drone`` (> 0 only for a model of one world)."""
+    if isinstance(first_drone, bool) or not isinstance(first_drone, int | np.integer):
+        raise ValueError(f"first_drone must be an int >= 0, got {first_drone!r}")
+    if first_drone < 0 or (first_drone > 0 and n_worlds != 1):
+        raise ValueError("first_drone must be >= 0, and > 0 only for a model of one world")
+    return int(first_drone)
 
 
 def _checked_layout(n_worlds: int, n_uavs: int, first_world: int, total_worlds: int | None) -> int:

@@ -364,3 +364,23 @@ def test_vector_env_terminates_worlds_whose_uavs_all_left_in_lockstep():
     assert terminated.tolist() == [True, False] and truncated.tolist() == [False, True]
     with pytest.raises(ValueError, match="one integer"):
         vec.reset(seed=[1, 2])
+
+
+@pytest.mark.render
+def test_mujoco_render_is_the_same_when_the_world_is_split_over_models(gl_backend):
+    """split_worlds keeps world 0's drones in several MuJoCo models; render() reads every
+    drone through the backend, so the frames are the same as from one model."""
+    frames = []
+    for split in (False, True):
+        env = maup_mj.parallel_env(
+            config=small_config(2),
+            backend="mujoco",
+            backend_kwargs={"split_worlds": split, "threads": 2},
+            render_mode="rgb_array",
+        )
+        env.reset(seed=0)
+        assert env.world.backend.n_physics_models == (2 if split else 1)
+        env.step(dict.fromkeys(env.agents, np.array([1.0, 0.0, 1.0])))
+        frames.append(env.render())
+        env.close()
+    np.testing.assert_array_equal(frames[0], frames[1])

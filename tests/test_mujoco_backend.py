@@ -334,6 +334,44 @@ def test_physics_chunks_equal_one_model() -> None:
 
 
 @pytest.mark.parametrize("rotor_model", ["bemt", "momentum-constant-speed"])
+def test_a_world_split_over_models_flies_bit_identically(rotor_model: str) -> None:
+    """split_worlds puts one world's drones into several MuJoCo models (one per thread); no
+    contact is possible between drones, so every trajectory and energy is unchanged."""
+    config = MAUPConfig().with_scenario(n_uavs=3)
+    runs = []
+    for split in (False, True):
+        backend = _Backend(config, 1, rotor_model=rotor_model, threads=2, split_worlds=split)
+        assert backend.n_physics_models == (2 if split else 1)
+        start = _start(backend)
+        results = [
+            backend.fly_slot(
+                start[..., :2] + np.array([[[25.0, -10.0], [0.0, 30.0], [-20.0, 5.0]]]),
+                _all(backend),
+            ),
+            backend.fly_slot(start[..., :2], _all(backend)),
+        ]
+        runs.append((results, backend.positions_m(), backend.orientations_wxyz()))
+    (split_off, p_a, q_a), (split_on, p_b, q_b) = runs
+    np.testing.assert_array_equal(p_a, p_b)
+    np.testing.assert_array_equal(q_a, q_b)
+    for a, b in zip(split_off, split_on, strict=True):
+        np.testing.assert_array_equal(a.energy_j, b.energy_j)
+        for key in EXTRA_KEYS:
+            np.testing.assert_array_equal(a.extras[key], b.extras[key])
+    split = _Backend(config, 1, threads=2, split_worlds=True)
+    names = [
+        [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(1, model.nbody)]
+        for model in split.models
+    ]
+    assert names == [["drone_0/quadrotor", "drone_1/quadrotor"], ["drone_2/quadrotor"]]
+
+
+def test_worlds_are_not_split_with_enough_worlds_or_one_drone() -> None:
+    assert _Backend(TWO_UAVS, 2, threads=2, split_worlds=True).n_physics_models == 1
+    assert _Backend(ONE_UAV, 1, threads=2, split_worlds=True).n_physics_models == 1
+
+
+@pytest.mark.parametrize("rotor_model", ["bemt", "momentum-constant-speed"])
 def test_skipping_unused_mujoco_stages_changes_nothing(rotor_model: str) -> None:
     """The disable bits of flight_disable_flags leave two slots bit-identical."""
     bits = mujoco.mjtDisableBit

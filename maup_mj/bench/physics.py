@@ -161,17 +161,39 @@ def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple
             return rate, slots * scenario.slot_s / elapsed
 
 
-def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
+def _layouts(config: MAUPConfig, n_worlds: int) -> dict[str, Any]:
+    """The default backend ("") and the other layouts of the same worlds worth comparing."""
     # deferred: imports numba
     from maup_mj.mujoco_backend import MujocoBackend
 
-    config = MAUPConfig().with_scenario(n_uavs=n_uavs)
-    rng = np.random.default_rng(0)
-    side = config.scenario.area_side_m
     backend = MujocoBackend(config, n_worlds)
     layouts = {"": backend}
     if backend.n_physics_models > 1:
         layouts["_one_model"] = MujocoBackend(config, n_worlds, drones_per_model=None)
+    split = MujocoBackend(config, n_worlds, split_worlds=True)
+    if split.n_physics_models > backend.n_physics_models:
+        layouts["_split_worlds"] = split  # each world's drones over several models
+    return layouts
+
+
+def _layout_entries(layouts: dict[str, Any], best: dict[str, float]) -> dict[str, Any]:
+    """The bare and stack figures of the layouts other than the default."""
+    entry: dict[str, Any] = {}
+    for suffix in ("_one_model", "_split_worlds"):
+        if suffix in layouts:
+            entry[f"bare{suffix}_steps_per_s"] = best["bare" + suffix]
+            entry[f"stack{suffix}_steps_per_s"] = best["stack" + suffix]
+    if "_split_worlds" in layouts:
+        entry["split_worlds_physics_models"] = layouts["_split_worlds"].n_physics_models
+    return entry
+
+
+def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
+    config = MAUPConfig().with_scenario(n_uavs=n_uavs)
+    rng = np.random.default_rng(0)
+    side = config.scenario.area_side_m
+    layouts = _layouts(config, n_worlds)
+    backend = layouts[""]
     for candidate in layouts.values():
         candidate.reset(rng.uniform(0.3 * side, 0.7 * side, (n_worlds, n_uavs, 2)))
     per_round = seconds / _ROUNDS
@@ -221,9 +243,7 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
         "single_thread_stack_steps_per_s": best["single_stack"],
         "controller_us_per_call": _controller_us(backend, per_round),
     }
-    if "_one_model" in layouts:
-        entry["bare_one_model_steps_per_s"] = best["bare_one_model"]
-        entry["stack_one_model_steps_per_s"] = best["stack_one_model"]
+    entry.update(_layout_entries(layouts, best))
     return entry
 
 
@@ -337,6 +357,14 @@ def print_physics(figures: dict[str, Any]) -> None:
             print(
                 f"{'':>6} {'':>6} {1:>6} {bare:>12,.0f} {stack:>12,.0f} {stack / bare:>7.1%}"
                 "  (the same worlds in one model)"
+            )
+        if "bare_split_worlds_steps_per_s" in row:
+            bare = row["bare_split_worlds_steps_per_s"]
+            stack = row["stack_split_worlds_steps_per_s"]
+            models = row["split_worlds_physics_models"]
+            print(
+                f"{'':>6} {'':>6} {models:>6} {bare:>12,.0f} {stack:>12,.0f} {stack / bare:>7.1%}"
+                "  (split_worlds=True: each world's drones over several models)"
             )
     if "training" in figures:
         print_training(figures["training"])
