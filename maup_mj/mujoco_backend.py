@@ -31,10 +31,9 @@ drag writes, MuJoCo's C ``mj_step`` (called through its address from numba) and 
 power, so Python runs once per physics chunk and slot, or once per chunk and observer segment
 when an observer is given (every chunk reaches the observer time before the observer is
 called). It is the only slot loop; the cascade it runs is :mod:`maup_mj.controllers.cascade`
-(tested against a NumPy oracle in tests/test_compiled.py). MuJoCo warnings are
-checked at every slot's start and end. The kernels release the GIL, so ``threads > 1`` steps
-the chunks in parallel. The drones are simulated in physics chunks of up to
-``drones_per_model`` drones (:mod:`maup_mj.mujoco_chunks`).
+(tested against a NumPy oracle in tests/test_compiled.py). MuJoCo warnings are checked at
+every slot's start and end. The drones fly in physics chunks (:mod:`maup_mj.mujoco_chunks`),
+stepped in parallel with ``threads > 1`` (the kernels release the GIL).
 """
 
 from __future__ import annotations
@@ -123,16 +122,15 @@ class MujocoBackend(PicklableBackend):
         waypoint_mode: ``"stop"`` (fly, then hover on the waypoint) or ``"through"`` (arrive
             at the waypoint at the slot end and carry on); see
             :mod:`maup_mj.controllers.governor`.
-        split_worlds: With fewer worlds than ``threads`` and no arena, split each world's
-            drones over ``threads`` physics models so that one world steps on every core
-            (bit-identical trajectories; ``data`` then holds only world 0's first drones).
+        split_worlds: With fewer worlds than ``threads`` and no arena, each world's drones
+            go into ``threads`` models or more (at most ``drones_per_model`` each): one world
+            steps on every core, bit-identically.
 
     Attributes:
         swarm: Swarm model of the first physics chunk (all worlds when there is one chunk;
             element names always carry the batch-wide world and drone index).
         model: Its compiled model.
-        data: Its data (holds world 0, the one to render, unless ``split_worlds`` split it;
-            :meth:`positions_m` and :meth:`orientations_wxyz` read every chunk).
+        data: Its data (world 0, unless split; :meth:`positions_m` reads every chunk).
 
     Raises:
         ValueError: On a bad argument, or clocks that are not integer multiples of each other.
@@ -180,7 +178,9 @@ class MujocoBackend(PicklableBackend):
         self.n_worlds = int(n_worlds)
         self.n_uavs = config.scenario.n_uavs
         self._n = self.n_worlds * self.n_uavs
-        parts = threads if split_worlds and arena is None and self.n_worlds < threads else 1
+        parts = 1
+        if split_worlds and arena is None and self.n_worlds < threads:
+            parts = max(threads, -(-self.n_uavs // (drones_per_model or self.n_uavs)))
         self._build_physics(drones_per_model, arena, camera_fovy_deg, parts)
         self._set_clocks(control_hz, max_accel_mps2)
         self.wind_mps = wind

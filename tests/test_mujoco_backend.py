@@ -369,6 +369,9 @@ def test_a_world_split_over_models_flies_bit_identically(rotor_model: str) -> No
 def test_worlds_are_not_split_with_enough_worlds_or_one_drone() -> None:
     assert _Backend(TWO_UAVS, 2, threads=2, split_worlds=True).n_physics_models == 1
     assert _Backend(ONE_UAV, 1, threads=2, split_worlds=True).n_physics_models == 1
+    # A split keeps drones_per_model too: 20 drones on 2 threads make 3 models of 7, 7, 6.
+    large = _Backend(MAUPConfig().with_scenario(n_uavs=20), threads=2, split_worlds=True)
+    assert [model.nbody - 1 for model in large.models] == [7, 7, 6]
 
 
 @pytest.mark.parametrize("rotor_model", ["bemt", "momentum-constant-speed"])

@@ -170,9 +170,9 @@ def _layouts(config: MAUPConfig, n_worlds: int) -> dict[str, Any]:
     layouts = {"": backend}
     if backend.n_physics_models > 1:
         layouts["_one_model"] = MujocoBackend(config, n_worlds, drones_per_model=None)
-    split = MujocoBackend(config, n_worlds, split_worlds=True)
-    if split.n_physics_models > backend.n_physics_models:
-        layouts["_split_worlds"] = split  # each world's drones over several models
+    if n_worlds < backend.threads and config.scenario.n_uavs > 1:
+        # Each world's drones over several models (MujocoBackend's split_worlds).
+        layouts["_split_worlds"] = MujocoBackend(config, n_worlds, split_worlds=True)
     return layouts
 
 
