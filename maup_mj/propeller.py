@@ -63,9 +63,9 @@ class AirfoilPolar:
     stall_width_rad: float
     flat_plate_cd90: float
 
-    def __post_init__(self) -> None:
-        n = len(self.reynolds_number)
-        rows = (
+    def _per_reynolds(self) -> tuple[tuple[float, ...], ...]:
+        """The Reynolds-dependent parameters, in the column order of :meth:`as_array`."""
+        return (
             self.lift_slope_per_rad,
             self.zero_lift_angle_rad,
             self.cl_max,
@@ -74,7 +74,10 @@ class AirfoilPolar:
             self.cl_at_cd_min,
             self.drag_k,
         )
-        if n < 1 or any(len(row) != n for row in rows):
+
+    def __post_init__(self) -> None:
+        n = len(self.reynolds_number)
+        if n < 1 or any(len(row) != n for row in self._per_reynolds()):
             raise ValueError(
                 "every Reynolds-dependent parameter needs one value per Reynolds number"
             )
@@ -114,13 +117,7 @@ class AirfoilPolar:
         )
         return np.column_stack(
             [
-                self.lift_slope_per_rad,
-                self.zero_lift_angle_rad,
-                self.cl_max,
-                self.cl_min,
-                self.cd_min,
-                self.cl_at_cd_min,
-                self.drag_k,
+                *self._per_reynolds(),
                 *(np.full(n, v) for v in scalars),
                 np.log(self.reynolds_number),
             ]

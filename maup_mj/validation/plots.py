@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -126,6 +127,23 @@ def plot_slot_ratios(data: ValidationData, path: Path) -> None:
     reporting.save_figure(fig, path)
 
 
+def _stacked_bars(
+    ax: Any,
+    x: np.ndarray,
+    width: float,
+    cases: Sequence[Row],
+    series: Sequence[tuple[str, str, str]],
+    source: str,
+    style: dict[str, Any],
+) -> None:
+    """One stack of bars per case at ``x``: each (column, label, colour) of ``series``."""
+    bottom = np.zeros(len(cases))
+    for name, label, color in series:
+        values = np.array([c[name] for c in cases])
+        ax.bar(x, values, width, bottom=bottom, color=color, label=f"{source} {label}", **style)
+        bottom += values
+
+
 def plot_decomposition(data: ValidationData, path: Path, speed: float, accel: float) -> None:
     """E3 at one speed [m/s] and a_max [m/s^2]: the measured and eq. 5 energy terms per hop."""
     cases = sorted(
@@ -137,33 +155,18 @@ def plot_decomposition(data: ValidationData, path: Path, speed: float, accel: fl
     d = np.array([c["distance_m"] for c in cases])
     width = 0.38 * (d[1] - d[0] if d.size > 1 else 10.0)
     fig, ax = reporting.new_figure(size_in=(7, 4))
-    bottom = np.zeros(d.size)
-    for name, label, color in (
+    measured = (
         ("profile_j", "profile", "C0"),
         ("induced_j", "induced", "C1"),
         ("axial_j", "axial", "C2"),
-    ):
-        values = np.array([c[name] for c in cases])
-        ax.bar(d - width / 2, values, width, bottom=bottom, color=color, label=f"MuJoCo {label}")
-        bottom += values
-    bottom = np.zeros(d.size)
-    for name, label, color in (
+    )
+    model = (
         ("kinematic_profile_j", "profile", "C0"),
         ("kinematic_induced_j", "induced", "C1"),
         ("kinematic_parasite_j", "parasite", "C2"),
-    ):
-        values = np.array([c[name] for c in cases])
-        ax.bar(
-            d + width / 2,
-            values,
-            width,
-            bottom=bottom,
-            color=color,
-            alpha=0.45,
-            hatch="//",
-            label=f"eq. 5 {label}",
-        )
-        bottom += values
+    )
+    _stacked_bars(ax, d - width / 2, width, cases, measured, "MuJoCo", {})
+    _stacked_bars(ax, d + width / 2, width, cases, model, "eq. 5", {"alpha": 0.45, "hatch": "//"})
     ax.set_xlabel("hop d [m] (left: MuJoCo, right: kinematic)")
     ax.set_ylabel("slot energy [J]")
     ax.set_ylim(
