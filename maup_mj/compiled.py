@@ -140,7 +140,7 @@ def _add_drag_work(held: PeriodState, totals: SlotTotals) -> None:
 
 @_jit_inline
 def _wind_in_body(qpos: np.ndarray, i: int, wind: np.ndarray) -> tuple:
-    """The world wind in drone ``i``'s body frame (MujocoBackend._wind_in_body) [m/s].
+    """The world wind in drone ``i``'s body frame, R^T w (quaternion form) [m/s].
 
     ``qpos`` holds the drones' (x, y, z, qw, qx, qy, qz) rows (``PeriodState.qpos``).
     """
