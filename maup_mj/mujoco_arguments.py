@@ -129,6 +129,16 @@ def worlds_per_chunk(
     return worlds
 
 
+def parts_per_world(
+    split: bool, n_worlds: int, n_uavs: int, threads: int, drones_per_model: int | None
+) -> int:
+    """Models per world: 1, or with ``split`` (``split_worlds`` without an arena) and fewer
+    worlds than threads, one per thread and at most ``drones_per_model`` drones each."""
+    if not split or n_worlds >= threads:
+        return 1
+    return max(threads, -(-n_uavs // (drones_per_model or n_uavs)))
+
+
 def clock_ratios(timestep_s: float, control_hz: float, slot_s: float) -> tuple[int, int]:
     """(physics steps per control period, control periods per slot).
 

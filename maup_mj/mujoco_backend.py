@@ -30,10 +30,9 @@ reference governor (:mod:`maup_mj.controllers.governor`), cascaded PID and mixer
 drag writes, MuJoCo's C ``mj_step`` (called through its address from numba) and the rotor
 power, so Python runs once per physics chunk and slot, or once per chunk and observer segment
 when an observer is given (every chunk reaches the observer time before the observer is
-called). It is the only slot loop; the cascade it runs is :mod:`maup_mj.controllers.cascade`
-(tested against a NumPy oracle in tests/test_compiled.py). MuJoCo warnings are checked at
-every slot's start and end. The drones fly in physics chunks (:mod:`maup_mj.mujoco_chunks`),
-stepped in parallel with ``threads > 1`` (the kernels release the GIL).
+called). It is the only slot loop; its cascade, :mod:`maup_mj.controllers.cascade`, is tested
+against a NumPy oracle (tests/test_compiled.py). MuJoCo warnings are checked at every slot's
+start and end. Physics chunks (:mod:`maup_mj.mujoco_chunks`) step in parallel with ``threads``.
 """
 
 from __future__ import annotations
@@ -178,10 +177,11 @@ class MujocoBackend(PicklableBackend):
         self.n_worlds = int(n_worlds)
         self.n_uavs = config.scenario.n_uavs
         self._n = self.n_worlds * self.n_uavs
-        parts = 1
-        if split_worlds and arena is None and self.n_worlds < threads:
-            parts = max(threads, -(-self.n_uavs // (drones_per_model or self.n_uavs)))
-        self._build_physics(drones_per_model, arena, camera_fovy_deg, parts)
+        parts = arguments.parts_per_world(
+            split_worlds and arena is None, self.n_worlds, self.n_uavs, threads, drones_per_model
+        )
+        motors = not (rotor_model == "bemt" and skip_unused_physics)
+        self._build_physics(drones_per_model, arena, camera_fovy_deg, parts, motors)
         self._set_clocks(control_hz, max_accel_mps2)
         self.wind_mps = wind
         self.power_every_physics_step = bool(power_every_physics_step)
@@ -205,14 +205,17 @@ class MujocoBackend(PicklableBackend):
         arena: object | None,
         camera_fovy_deg: float | None,
         parts_per_world: int,
+        motors: bool,
     ) -> None:
-        """The physics chunks and the first chunk's swarm, model and data."""
+        """The physics chunks and the first chunk's swarm, model and data; without
+        ``motors`` (the bemt rotor writes its own forces) models without motor actuators and
+        sensors (:func:`maup_mj.swarm_model.without_motors`)."""
         worlds = arguments.worlds_per_chunk(
             self.n_worlds, self.n_uavs, drones_per_model, arena is not None
         )
         layouts = chunk_layouts(self.n_worlds, self.n_uavs, worlds, parts_per_world)
         self._chunks = build_physics_chunks(
-            self.config, self.n_worlds, layouts, arena, camera_fovy_deg
+            self.config, self.n_worlds, layouts, arena, camera_fovy_deg, motors
         )
         self.swarm: SwarmModel = self._chunks[0].swarm
         self.model: mujoco.MjModel = self.swarm.model
@@ -528,10 +531,7 @@ class MujocoBackend(PicklableBackend):
         return np.where(mask[:, None], goal, reference.state.goal_m)
 
     def _run_slot(
-        self,
-        t0: float,
-        observer: Callable[[float], None] | None,
-        observer_steps: int,
+        self, t0: float, observer: Callable[[float], None] | None, observer_steps: int
     ) -> dict[str, np.ndarray]:
         """Control, physics and power sampling for one slot in compiled code: one kernel call
         per chunk and segment.

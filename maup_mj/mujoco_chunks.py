@@ -3,8 +3,10 @@
 The backend simulates its drones in chunks: each is one :class:`mujoco.MjModel` of whole
 worlds, up to ``drones_per_model`` drones, with its own :class:`mujoco.MjData`
 (``drones_per_model=None`` puts every world into one model). MuJoCo's site transmission costs
-O(n_actuators x n_dofs) per step, so models of 8 drones step more drones per second than one
-model of 64 (``maup-mj bench physics`` prints both layouts). This module builds the chunks
+O(n_actuators x n_dofs) per step, so with motors (the momentum rotor models) models of 8
+drones step more drones per second than one model of 64 (``maup-mj bench physics`` prints
+both layouts); the bemt rotor's models have no motors
+(:func:`~maup_mj.swarm_model.without_motors`). This module builds the chunks
 and, once per backend, the argument tuples with which the compiled slot loop
 (:func:`maup_mj.compiled.fused_slot_kernel`) reads and writes each chunk.
 
@@ -38,7 +40,7 @@ from maup_mj.motor import MotorConstants
 from maup_mj.params import MAUPConfig
 from maup_mj.propulsion import Propulsion
 from maup_mj.rotor_power import RotorPowerBuffers
-from maup_mj.swarm_model import SwarmModel, build_swarm
+from maup_mj.swarm_model import SwarmModel, build_swarm, without_motors
 
 
 def affine_view(array: np.ndarray, index: np.ndarray) -> np.ndarray | None:
@@ -181,8 +183,10 @@ def build_physics_chunks(
     layouts: list[ChunkLayout],
     arena: object | None,
     camera_fovy_deg: float | None,
+    motors: bool = True,
 ) -> list[PhysicsChunk]:
-    """One chunk per layout (see :func:`chunk_layouts`), drones in batch order.
+    """One chunk per layout (see :func:`chunk_layouts`), drones in batch order; without
+    ``motors``, models without motor actuators and sensors (:func:`without_motors`).
 
     Raises:
         ValueError: If the vehicle's centre of mass is not at its body origin.
@@ -201,6 +205,8 @@ def build_physics_chunks(
             total_worlds=n_worlds,
             first_drone=layout.first_drone,
         )
+        if not motors:
+            swarm = without_motors(swarm)
         # A diverging state must surface as an error, not as a silent MuJoCo reset.
         swarm.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         if np.any(swarm.model.body_ipos[swarm.body_ids.ravel()] != 0.0):
@@ -214,20 +220,44 @@ def _physics_chunk(swarm: SwarmModel, offset: int) -> PhysicsChunk:
     """A chunk of ``swarm`` with fresh MjData whose drones start at global row ``offset``."""
     data = mujoco.MjData(swarm.model)
     count = swarm.n_worlds * swarm.n_uavs
-    rotors = swarm.actuator_ids.shape[-1]
     return PhysicsChunk(
         swarm=swarm,
         data=data,
         drones=slice(offset, offset + count),
         qpos=Field(data.qpos, swarm.qpos_index.reshape(count, 7)),
         qvel=Field(data.qvel, swarm.qvel_index.reshape(count, 6)),
-        ctrl=Field(data.ctrl, swarm.actuator_ids.reshape(count, rotors)),
-        act=Field(data.act, swarm.act_index.reshape(count, rotors)),
         drag=Field(data.qfrc_applied, swarm.qvel_index.reshape(count, 6)[:, :3]),
-        hub_velocity=Field(data.sensordata, swarm.velocimeter_index.reshape(count, rotors, 3)),
-        thrust=Field(data.sensordata, swarm.thrust_sensor_index.reshape(count, rotors)),
+        **_motor_fields(swarm, data),
         warnings=data.warning,
     )
+
+
+def _motor_fields(swarm: SwarmModel, data: mujoco.MjData) -> dict[str, Field]:
+    """The chunk's ctrl, act, hub_velocity and thrust fields.
+
+    A swarm without motors (:func:`~maup_mj.swarm_model.without_motors`) gets zero scratch
+    buffers of the same shapes instead, which MuJoCo never reads: the slot loop and the reset
+    keep one code path, and the bemt rotor, which applies its own forces, reads none of them.
+    """
+    count = swarm.n_worlds * swarm.n_uavs
+    rotors = swarm.actuator_ids.shape[-1]
+    if swarm.has_motors:
+        return {
+            "ctrl": Field(data.ctrl, swarm.actuator_ids.reshape(count, rotors)),
+            "act": Field(data.act, swarm.act_index.reshape(count, rotors)),
+            "hub_velocity": Field(
+                data.sensordata, swarm.velocimeter_index.reshape(count, rotors, 3)
+            ),
+            "thrust": Field(data.sensordata, swarm.thrust_sensor_index.reshape(count, rotors)),
+        }
+    per_drone = np.arange(count * rotors).reshape(count, rotors)
+    sensors = np.zeros(count * rotors * 4)  # hub velocities (3 per rotor), then thrusts
+    return {
+        "ctrl": Field(np.zeros(count * rotors), per_drone),
+        "act": Field(np.zeros(count * rotors), per_drone),
+        "hub_velocity": Field(sensors, np.arange(count * rotors * 3).reshape(count, rotors, 3)),
+        "thrust": Field(sensors, count * rotors * 3 + per_drone),
+    }
 
 
 def reset_chunk(chunk: PhysicsChunk, qpos: np.ndarray, motor: float) -> None:
@@ -280,7 +310,7 @@ def fused_chunk(chunk: PhysicsChunk, arrays: SlotLoopArrays) -> FusedChunk:
         model_address=int(chunk.model._address),
         data_address=int(chunk.data._address),
         index=_drone_index(chunk),
-        mj_arrays=_mj_arrays(chunk.data),
+        mj_arrays=_mj_arrays(chunk),
         controller=_control_rows(arrays, rows),
         power=_momentum_rows(arrays.power, rows),
         rotor=BemtRotors(*arrays.rotor_constants, *(array[rows] for array in arrays.rotor_state)),
@@ -318,9 +348,10 @@ def _drone_index(chunk: PhysicsChunk) -> DroneIndex:
     return DroneIndex(*(np.ascontiguousarray(field.index, dtype=np.int64) for field in fields))
 
 
-def _mj_arrays(data: mujoco.MjData) -> MjArrays:
-    """The MjData buffers the slot loop reads and writes."""
-    return MjArrays(data.qpos, data.qvel, data.ctrl, data.qfrc_applied, data.sensordata)
+def _mj_arrays(chunk: PhysicsChunk) -> MjArrays:
+    """The MjData buffers the slot loop reads and writes (scratch for absent motors)."""
+    data = chunk.data
+    return MjArrays(data.qpos, data.qvel, chunk.ctrl.array, data.qfrc_applied, chunk.thrust.array)
 
 
 def _control_rows(arrays: SlotLoopArrays, rows: slice) -> ControlRows:

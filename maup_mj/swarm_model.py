@@ -20,7 +20,7 @@ into every motor gear, so the yaw reaction torque matches the power set's hover 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -95,6 +95,9 @@ class SwarmModel:
         gyro_index: sensordata indices of the IMU gyro, (B, M, 3).
         accelerometer_index: sensordata indices of the IMU accelerometer, (B, M, 3).
         quat_index: sensordata indices of the IMU framequat, (B, M, 4).
+
+    The actuator and sensor index fields are -1 in a swarm without motors (see
+    :func:`without_motors`).
     """
 
     model: mujoco.MjModel
@@ -121,6 +124,12 @@ class SwarmModel:
     def n_drones(self) -> int:
         """Total number of drones B M."""
         return self.n_worlds * self.n_uavs
+
+    @property
+    def has_motors(self) -> bool:
+        """False for a swarm made by :func:`without_motors` (its motor and sensor indices
+        are -1)."""
+        return bool(np.all(self.actuator_ids >= 0))
 
 
 def _check_count(name: str, value: int) -> None:
@@ -450,3 +459,47 @@ def _imu_indices(
         "accelerometer_index": sensor_block("accelerometer", 3),
         "quat_index": sensor_block("quat", 4),
     }
+
+
+def without_motors(swarm: SwarmModel) -> SwarmModel:
+    """``swarm`` recompiled without the drones' motor actuators and sensors.
+
+    For a rotor model that computes its forces itself and writes them to ``qfrc_applied``
+    (the bemt rotor). Disabling actuation is not enough: MuJoCo computes the moment arm of
+    every site transmission at every step all the same, O(actuators x dofs) per step, and with
+    8 drones per model that is more than half of ``mj_step``'s time (``maup-mj bench physics``
+    prints bare ``mj_step`` with and without the motors). Bodies, joints, geoms, sites and
+    cameras are kept in the same order, so every body, joint, site and camera index of
+    ``swarm`` stays valid, and so does :attr:`SwarmModel.vehicle` (read from the model with
+    motors). The motor and sensor indices become -1. The trajectory is bit-identical
+    (tests/test_mujoco_backend.py).
+
+    Raises:
+        ValueError: If ``swarm`` has no motors already.
+    """
+    if not swarm.has_motors:
+        raise ValueError("the swarm has no motors to remove")
+    spec = swarm.spec.copy()
+    drones = tuple(prefix for row in swarm.prefixes for prefix in row)
+    for element in (*spec.sensors, *spec.actuators):  # sensors first: some read the motors
+        if element.name.startswith(drones):
+            spec.delete(element)
+    model = spec.compile()
+    model.opt.disableflags = swarm.model.opt.disableflags
+    model.opt.enableflags = swarm.model.opt.enableflags
+    for count in ("nbody", "njnt", "ngeom", "nsite", "ncam"):
+        if getattr(model, count) != getattr(swarm.model, count):
+            raise RuntimeError(f"removing the motors changed {count}")
+    absent = {
+        name: np.full(getattr(swarm, name).shape, -1, dtype=np.int64)
+        for name in (
+            "actuator_ids",
+            "act_index",
+            "velocimeter_index",
+            "thrust_sensor_index",
+            "gyro_index",
+            "accelerometer_index",
+            "quat_index",
+        )
+    }
+    return replace(swarm, model=model, spec=spec, **{k: _readonly(v) for k, v in absent.items()})

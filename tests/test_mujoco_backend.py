@@ -21,6 +21,7 @@ from maup_mj.swarm_model import (
     contact_impossible,
     drone_prefix,
     flight_disable_flags,
+    without_motors,
 )
 from maup_mj.vehicle import yaw_moment_for_power
 
@@ -105,6 +106,49 @@ def test_index_arrays_address_each_drone() -> None:
     assert model.actuator(int(swarm.actuator_ids[0, 1, 2])).name == "world_0/drone_1/motor_2"
     assert swarm.qvel_index.shape == (2, 2, 6)
     assert swarm.velocimeter_index.shape == (2, 2, 4, 3)
+
+
+def test_a_swarm_without_motors_keeps_every_other_element_and_index() -> None:
+    swarm = build_swarm(2, 3, PAPER_POWER)
+    bare = without_motors(swarm)
+    full, stripped = swarm.model, bare.model
+    assert (stripped.nu, stripped.na, stripped.nsensor) == (0, 0, 0)
+    assert full.nu == 24 and full.nsensor > 0
+    for obj, count in (
+        (mujoco.mjtObj.mjOBJ_BODY, "nbody"),
+        (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),
+        (mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
+        (mujoco.mjtObj.mjOBJ_SITE, "nsite"),
+        (mujoco.mjtObj.mjOBJ_CAMERA, "ncam"),
+    ):
+        n = getattr(full, count)
+        assert getattr(stripped, count) == n
+        names = [mujoco.mj_id2name(full, obj, i) for i in range(n)]
+        assert names == [mujoco.mj_id2name(stripped, obj, i) for i in range(n)]
+    np.testing.assert_array_equal(stripped.body_mass, full.body_mass)
+    np.testing.assert_array_equal(stripped.body_inertia, full.body_inertia)
+    np.testing.assert_array_equal(stripped.jnt_qposadr, full.jnt_qposadr)
+    assert bare.vehicle == swarm.vehicle
+    np.testing.assert_array_equal(bare.qpos_index, swarm.qpos_index)
+    assert swarm.has_motors and not bare.has_motors
+    assert np.all(bare.actuator_ids == -1) and np.all(bare.thrust_sensor_index == -1)
+    with pytest.raises(ValueError, match="no motors"):
+        without_motors(bare)
+
+
+@pytest.mark.parametrize(
+    ("rotor_model", "skip", "motors"),
+    [("bemt", True, False), ("bemt", False, True), ("momentum-constant-speed", True, True)],
+)
+def test_only_the_bemt_rotor_flies_models_without_motors(
+    rotor_model: str, skip: bool, motors: bool
+) -> None:
+    """The bemt rotor applies its own forces, so with skip_unused_physics its models have
+    no motors (MuJoCo would compute their moment arms for nothing); the momentum models
+    fly the motors."""
+    backend = _Backend(TWO_UAVS, 3, rotor_model=rotor_model, skip_unused_physics=skip)
+    assert all((model.nu > 0) == motors for model in backend.models)
+    assert backend.swarm.has_motors == motors
 
 
 @pytest.mark.parametrize("power", [PAPER_POWER, ZENG_POWER], ids=["paper", "zeng"])
@@ -376,7 +420,8 @@ def test_worlds_are_not_split_with_enough_worlds_or_one_drone() -> None:
 
 @pytest.mark.parametrize("rotor_model", ["bemt", "momentum-constant-speed"])
 def test_skipping_unused_mujoco_stages_changes_nothing(rotor_model: str) -> None:
-    """The disable bits of flight_disable_flags leave two slots bit-identical."""
+    """The disable bits of flight_disable_flags, and with the bemt rotor the models without
+    motors, leave two slots bit-identical."""
     bits = mujoco.mjtDisableBit
     runs = []
     for skip in (True, False):
@@ -387,6 +432,7 @@ def test_skipping_unused_mujoco_stages_changes_nothing(rotor_model: str) -> None
             backend.fly_slot(start[..., :2] + np.array([25.0, -10.0]), _all(backend)),
             backend.fly_slot(start[..., :2] + np.array([-5.0, 30.0]), _all(backend)),
         ]
+        assert (backend.models[0].nu == 0) == (skip and rotor_model == "bemt")
         runs.append((flags, results, np.array(backend.data.qpos), np.array(backend.data.qvel)))
     (skipped, fast, qpos_a, qvel_a), (full, slow, qpos_b, qvel_b) = runs
     always = (
