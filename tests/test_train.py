@@ -306,6 +306,27 @@ def test_seeded_training_is_reproducible(tmp_path: Path) -> None:
     assert not torch.equal(first["actor"]["fc1.weight"], other["actor"]["fc1.weight"])
 
 
+def test_overlapped_updates_are_reproducible_and_learn(tmp_path: Path) -> None:
+    """--overlap-updates runs the learner beside the physics: the same number of updates,
+    seeded runs equal each other, and differ from the serial run (the minibatches are drawn
+    one step earlier)."""
+    runs = {
+        name: train(tiny_args(tmp_path / name, overlap_updates=overlap))
+        for name, overlap in (("serial", False), ("a", True), ("b", True))
+    }
+    actors = {name: load_checkpoint(run["checkpoint"])["actor"] for name, run in runs.items()}
+    for key, value in actors["a"].items():
+        assert torch.equal(value, actors["b"][key]), key
+    assert not torch.equal(actors["a"]["fc1.weight"], actors["serial"]["fc1.weight"])
+    updates = {
+        name: [int(row["updates"]) for row in read_csv_rows(tmp_path / name / "train.csv")]
+        for name in runs
+    }
+    assert updates["a"] == updates["b"] and sum(updates["a"]) > 0
+    # Overlapped updates start one step later: the buffer must hold a batch before a step.
+    assert sum(updates["serial"]) - sum(updates["a"]) in range(0, 2)
+
+
 def test_resume_continues_bit_exactly(tmp_path: Path) -> None:
     straight = load_checkpoint(
         train(tiny_args(tmp_path / "straight", episodes=16, save_replay=True))["checkpoint"]

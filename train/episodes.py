@@ -6,7 +6,9 @@ the same rounds.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -81,6 +83,7 @@ def run_round(
     reward_offset: float,
     reward_scale: float,
     should_stop: Callable[[], bool] | None = None,
+    overlap_updates: bool = False,
 ) -> RoundStats:
     """Play one synchronised episode in all worlds, storing transitions and learning.
 
@@ -97,6 +100,8 @@ def run_round(
         updates_per_step: Updates per slot.
         reward_offset, reward_scale: Reward seen by the learner: (r - offset) * scale.
         should_stop: Polled before each step; True abandons the round.
+        overlap_updates: Run each slot's updates in a second thread while the environment
+            steps (see :class:`_Updates`).
 
     Raises:
         RoundAbandoned: ``should_stop()`` returned True.
@@ -104,25 +109,82 @@ def run_round(
     obs, state = env.reset(seed=seed)
     shape = (env.n_worlds, env.n_uavs)
     tally = _RoundTally(energy_j=np.zeros(env.n_worlds), returns=np.zeros(shape))
-    while not env.done:
-        if should_stop is not None and should_stop():
-            raise RoundAbandoned
-        active = env.active
-        if random_actions:
-            actions = rng.uniform(-1.0, 1.0, size=(*shape, env.action_dim))
-        else:
-            actions = learner.act(obs, noise_std, rng)
-        next_obs, next_state, reward, terminated, truncated, info = env.step(actions)
-        learner_reward = (reward - reward_offset) * reward_scale
-        buffer.add(
-            obs, state, actions, learner_reward, next_obs, next_state, terminated, truncated, active
-        )
-        tally.add_slot(info, reward, active)
-        if learn and len(buffer) >= batch_size:
-            for _ in range(updates_per_step):
-                tally.add_update(learner.update(buffer.sample(batch_size)))
-        obs, state = next_obs, next_state
+    updates = _Updates(learner, buffer, batch_size, updates_per_step if learn else 0)
+    with updates.overlapping(overlap_updates):
+        while not env.done:
+            if should_stop is not None and should_stop():
+                raise RoundAbandoned
+            active = env.active
+            if random_actions:
+                actions = rng.uniform(-1.0, 1.0, size=(*shape, env.action_dim))
+            else:
+                actions = learner.act(obs, noise_std, rng)
+            step = updates.during(lambda actions=actions: env.step(actions))
+            next_obs, next_state, reward, terminated, truncated, info = step
+            learner_reward = (reward - reward_offset) * reward_scale
+            buffer.add(
+                obs, state, actions, learner_reward, next_obs, next_state, terminated,
+                truncated, active,
+            )  # fmt: skip
+            tally.add_slot(info, reward, active)
+            for metrics in updates.after_slot():
+                tally.add_update(metrics)
+            obs, state = next_obs, next_state
     return tally.stats(env.n_worlds * env.n_uavs)
+
+
+class _Updates:
+    """A round's gradient updates, ``per_slot`` per environment step once the buffer holds a
+    batch.
+
+    By default they run after each slot's transitions are stored, in series with the physics.
+    Overlapped, they run in a second thread while the environment steps the slot (the
+    physics kernels and torch both release the GIL), so their minibatches are drawn before
+    that slot's transitions are stored: the updates see the buffer one slot behind. The
+    actions of the next slot still come from the updated actors, and the buffer's generator
+    draws in the same order, so an overlapped run is as reproducible as the default one, but
+    not equal to it.
+    """
+
+    def __init__(self, learner: MADDPG, buffer: ReplayBuffer, batch_size: int, per_slot: int):
+        self.learner, self.buffer = learner, buffer
+        self.batch_size, self.per_slot = batch_size, per_slot
+        self._pool: ThreadPoolExecutor | None = None
+        self._done: list[dict[str, float]] = []
+
+    @contextmanager
+    def overlapping(self, overlap: bool) -> Iterator[None]:
+        """Overlap the updates with the environment steps inside the block (if ``overlap``)."""
+        if overlap and self.per_slot > 0:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="maup-mj-learner")
+        try:
+            yield
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown()
+                self._pool = None
+
+    def during(self, step: Callable[[], Any]) -> Any:
+        """``step()``; overlapped, this slot's updates run meanwhile (both finish first)."""
+        if self._pool is None or len(self.buffer) < self.batch_size:
+            return step()
+        batches = [self.buffer.sample(self.batch_size) for _ in range(self.per_slot)]
+        pending = self._pool.submit(lambda: [self.learner.update(b) for b in batches])
+        try:
+            return step()
+        finally:
+            self._done = pending.result()
+
+    def after_slot(self) -> list[dict[str, float]]:
+        """The metrics of this slot's updates, running them now unless they overlapped."""
+        if self._pool is not None:
+            done, self._done = self._done, []
+            return done
+        if self.per_slot == 0 or len(self.buffer) < self.batch_size:
+            return []
+        return [
+            self.learner.update(self.buffer.sample(self.batch_size)) for _ in range(self.per_slot)
+        ]
 
 
 @dataclass

@@ -95,6 +95,9 @@ class Args(ScenarioOptions):
     """replay capacity in world transitions (DDPG, Lillicrap et al. 2016: 1e6)"""
     updates_per_step: int = 1
     """gradient updates per environment step of B worlds"""
+    overlap_updates: bool = False
+    """run each step's updates in a second thread while the physics steps (they then sample
+    the buffer one step behind: reproducible, but a different run than without)"""
     max_grad_norm: float | None = 0.5
     """gradient-norm clip of every network update (MADDPG reference code: 0.5); None: off"""
     pre_tanh_l2: float = 1e-3

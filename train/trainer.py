@@ -300,6 +300,7 @@ def _train_round(run: _Run, round_index: int, should_stop: Callable[[], bool]) -
             reward_offset=args.reward_offset,
             reward_scale=args.reward_scale,
             should_stop=should_stop,
+            overlap_updates=args.overlap_updates,
         )
     except RoundAbandoned:
         return False
