@@ -20,15 +20,23 @@ from maup_mj.cli import main
 
 
 def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]) -> None:
-    figures = bench_physics(0.05, configs=((2, 1),), training_episodes=2)
+    figures = bench_physics(0.05, configs=((2, 1),), scaling=(3, 1), training_episodes=2)
     print_physics(figures)
     (row,) = figures["configs"]
     for key in ("bare_steps_per_s", "stack_steps_per_s", "bare_flight_options_steps_per_s",
-                "single_thread_stack_steps_per_s", "ratio", "ratio_flight_options"):  # fmt: skip
+                "single_thread_stack_steps_per_s", "ratio", "ratio_flight_options",
+                "bare_with_motors_steps_per_s", "ratio_with_motors"):  # fmt: skip
         assert math.isfinite(row[key]) and row[key] > 0.0, key
     assert row["threads"] >= 1 and row["flight_disable_flags"] > 0
     assert figures["training"]["episodes"] == 2 and figures["training"]["env_slots_per_s"] > 0
-    assert "stack" in capsys.readouterr().out
+    assert figures["training_overlapped"]["overlap_updates"] is True
+    assert figures["training_overlapped"]["env_slots_per_s"] > 0
+    scaling = figures["scaling"]
+    assert (scaling["worlds"], scaling["drones_per_world"]) == (3, 1)
+    assert scaling["all_core_speedup"] > 0.0 and scaling["stack_steps_per_s"] > 0.0
+    printed = capsys.readouterr().out
+    assert "MJCF's motors" in printed and "all cores at 3 x 1" in printed
+    assert "(--overlap-updates)" in printed
 
 
 def test_kinematic_target_measures_every_figure(capsys: pytest.CaptureFixture[str]) -> None:

@@ -8,7 +8,14 @@ run and on the same models:
   whole slot per call, i.e. MuJoCo alone, at the exact hover equilibrium, with the options
   the models were compiled with (MuJoCo's full pipeline: collision detection, constraint
   solver, sensors, actuation);
-* ``bare flight options``: the same with the stages the backend skips in flight switched
+* ``bare with motors`` (bemt rotor only): ``mj_step`` of the same worlds in models that keep
+  the motor actuators and sensors of ``assets/quadrotor.xml``, full pipeline: MuJoCo on the
+  swarm as the MJCF describes it. The bemt rotor applies its own forces, so the backend
+  flies models without motors (:func:`maup_mj.swarm_model.without_motors`), whose ``mj_step``
+  is much cheaper (MuJoCo computes every site transmission's moment arm at every step, with
+  actuation disabled too); ``ratio_with_motors`` compares the stack with MuJoCo on the
+  model it was given;
+* ``bare flight options``: the same as ``bare`` with the stages the backend skips in flight switched
   off (:func:`maup_mj.swarm_model.flight_disable_flags`: contacts and the constraint solver,
   since no contact is possible; sensors and actuation with the bemt rotor, whose forces the
   slot loop writes itself). The trajectory is bit-identical either way
@@ -47,6 +54,9 @@ PHYSICS_CONFIGS: tuple[tuple[int, int], ...] = ((1, 1), (1, 2), (1, 8), (32, 2))
 
 _ROUNDS = 3
 """Rounds per figure; each figure keeps its best round."""
+
+SCALING_CONFIG: tuple[int, int] = (1024, 2)
+"""(worlds, drones per world) of the all-core / single-thread figure at scale."""
 
 
 def _bare_rate(
@@ -194,6 +204,7 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
     side = config.scenario.area_side_m
     layouts = _layouts(config, n_worlds)
     backend = layouts[""]
+    with_motors = _with_motors(backend)
     for candidate in layouts.values():
         candidate.reset(rng.uniform(0.3 * side, 0.7 * side, (n_worlds, n_uavs, 2)))
     per_round = seconds / _ROUNDS
@@ -220,6 +231,9 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
                 best["bare_state"] = max(best.get("bare_state", 0.0), state)
                 same = _bare_rate(candidate, per_round, flight_options=True)
                 best["bare_flight"] = max(best.get("bare_flight", 0.0), same)
+                if with_motors is not None:
+                    motors = _bare_rate(with_motors, per_round)
+                    best["bare_with_motors"] = max(best.get("bare_with_motors", 0.0), motors)
             if stack > best.get("stack" + suffix, 0.0):
                 best["stack" + suffix] = stack
                 best["factor" + suffix] = sim_per_wall
@@ -243,8 +257,24 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
         "single_thread_stack_steps_per_s": best["single_stack"],
         "controller_us_per_call": _controller_us(backend, per_round),
     }
+    if with_motors is not None:
+        entry["bare_with_motors_steps_per_s"] = best["bare_with_motors"]
+        entry["ratio_with_motors"] = best["stack"] / best["bare_with_motors"]
     entry.update(_layout_entries(layouts, best))
     return entry
+
+
+def _with_motors(backend: Any) -> Any | None:
+    """The backend's worlds in models that keep the motors (``skip_unused_physics=False``),
+    for ``bare with motors``; None when the backend's models have their motors."""
+    if backend.swarm.has_motors:
+        return None
+    # deferred: imports numba
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    reference = MujocoBackend(backend.config, backend.n_worlds, skip_unused_physics=False)
+    reference.reset(backend.positions_m()[..., :2])
+    return reference
 
 
 def _controller_us(backend: Any, seconds: float) -> float:
@@ -271,6 +301,7 @@ def bench_physics(
     seconds: float = 3.0,
     *,
     configs: tuple[tuple[int, int], ...] = PHYSICS_CONFIGS,
+    scaling: tuple[int, int] = SCALING_CONFIG,
     training_episodes: int = 16,
 ) -> dict[str, Any]:
     """Bare MuJoCo vs the full physics stack, and the training rate on MuJoCo.
@@ -278,6 +309,8 @@ def bench_physics(
     Args:
         seconds: Measuring time per figure and configuration [s].
         configs: (worlds, drones per world) to measure (default :data:`PHYSICS_CONFIGS`).
+        scaling: (worlds, drones per world) of the all-core scaling figure
+            (:func:`bench_scaling`).
         training_episodes: Episodes of the training figure (:func:`bench_training`).
     """
     if not seconds > 0:
@@ -285,16 +318,51 @@ def bench_physics(
     return {
         "configs": [_measure_config(b, m, seconds) for b, m in configs],
         "unit": "drone-physics-steps per second (drones x physics steps / wall s)",
+        "scaling": bench_scaling(*scaling),
         "training": bench_training(training_episodes),
+        "training_overlapped": bench_training(training_episodes, overlap_updates=True),
     }
 
 
-def bench_training(episodes: int = 16) -> dict[str, Any]:
+def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 2) -> dict[str, Any]:
+    """The stack on one thread and on all of them, alternating, at ``n_worlds`` x ``n_uavs``
+    (default :data:`SCALING_CONFIG`); each figure is the best of ``rounds`` rounds of one
+    slot."""
+    # deferred: imports numba
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    config = MAUPConfig().with_scenario(n_uavs=n_uavs)
+    backend = MujocoBackend(config, n_worlds)
+    rng = np.random.default_rng(0)
+    side = config.scenario.area_side_m
+    backend.reset(rng.uniform(0.3 * side, 0.7 * side, (n_worlds, n_uavs, 2)))
+    cores = backend.threads
+    best = {1: 0.0, cores: 0.0}
+    try:
+        for _ in range(rounds):
+            for threads in best:
+                backend.threads = threads
+                best[threads] = max(best[threads], _stack_rate(backend, rng, 0.0)[0])
+    finally:
+        backend.close()
+    return {
+        "worlds": n_worlds,
+        "drones_per_world": n_uavs,
+        "physics_models": backend.n_physics_models,
+        "threads": cores,
+        "single_thread_stack_steps_per_s": best[1],
+        "stack_steps_per_s": best[cores],
+        "all_core_speedup": best[cores] / best[1],
+    }
+
+
+def bench_training(episodes: int = 16, *, overlap_updates: bool = False) -> dict[str, Any]:
     """Wall-clock rate of MAUP training on the MuJoCo backend, learner updates included.
 
     A ``maup-mj train --backend mujoco`` run of ``episodes`` episodes (M = 2, T = 200, the
     default 8 parallel worlds and physics threads, 128 neurons, warm-up of one round) into a
-    temporary folder.
+    temporary folder; with ``overlap_updates``, ``--overlap-updates`` (the learner's updates
+    beside the physics).
     """
     import tempfile
 
@@ -311,6 +379,7 @@ def bench_training(episodes: int = 16) -> dict[str, Any]:
             checkpoint_every=10**9,
             progress=False,
             tensorboard=False,
+            overlap_updates=overlap_updates,
         )
         started = time.perf_counter()
         train(args)
@@ -319,6 +388,7 @@ def bench_training(episodes: int = 16) -> dict[str, Any]:
     return {
         "episodes": episodes,
         "worlds": args.n_worlds,
+        "overlap_updates": overlap_updates,
         "wall_s": wall,
         "env_slots_per_s": slots / wall,
         "episodes_per_hour": episodes / wall * 3600.0,
@@ -352,6 +422,12 @@ def print_physics(figures: dict[str, Any]) -> None:
             f"{row['single_thread_stack_steps_per_s']:>12,.0f}   (one thread; above: "
             f"{row['threads']} threads)"
         )
+        if "bare_with_motors_steps_per_s" in row:
+            print(
+                f"{'':>6} {'':>6} {'':>6} {row['bare_with_motors_steps_per_s']:>12,.0f} "
+                f"{'':>12} {row['ratio_with_motors']:>7.1%}   (bare with the MJCF's motors "
+                "and sensors, full pipeline)"
+            )
         if "bare_one_model_steps_per_s" in row:
             bare, stack = row["bare_one_model_steps_per_s"], row["stack_one_model_steps_per_s"]
             print(
@@ -366,14 +442,26 @@ def print_physics(figures: dict[str, Any]) -> None:
                 f"{'':>6} {'':>6} {models:>6} {bare:>12,.0f} {stack:>12,.0f} {stack / bare:>7.1%}"
                 "  (split_worlds=True: each world's drones over several models)"
             )
-    if "training" in figures:
-        print_training(figures["training"])
+    if "scaling" in figures:
+        scaling = figures["scaling"]
+        print(
+            f"all cores at {scaling['worlds']} x {scaling['drones_per_world']} "
+            f"({scaling['physics_models']} models): {scaling['stack_steps_per_s']:,.0f} "
+            f"drone-steps/s on {scaling['threads']} threads, "
+            f"{scaling['single_thread_stack_steps_per_s']:,.0f} on one: "
+            f"{scaling['all_core_speedup']:.2f}x"
+        )
+    for key in ("training", "training_overlapped"):
+        if key in figures:
+            print_training(figures[key])
 
 
 def print_training(training: dict[str, Any]) -> None:
     """Print the training entry of :func:`bench_physics`."""
+    overlapped = " (--overlap-updates)" if training.get("overlap_updates") else ""
     print(
-        f"training on MuJoCo: {training['episodes']} episodes ({training['worlds']} worlds) in "
+        f"training on MuJoCo{overlapped}: {training['episodes']} episodes "
+        f"({training['worlds']} worlds) in "
         f"{training['wall_s']:.1f} s: {training['env_slots_per_s']:.1f} env slots/s, "
         f"{training['episodes_per_hour']:.0f} episodes/hour"
     )
