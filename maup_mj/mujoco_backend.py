@@ -113,23 +113,22 @@ class MujocoBackend(PicklableBackend):
             parallel (the kernels release the GIL); 1 steps them one after another; None
             (default): :func:`~maup_mj.mujoco_arguments.available_cores`. Results do not
             depend on it (tested bit for bit).
-        skip_unused_physics: Set the MuJoCo disable bits of
-            :func:`maup_mj.swarm_model.flight_disable_flags` (contacts and constraint solver
-            when no contact is possible; sensors and actuation with the bemt rotor): the
-            trajectory is bit-identical either way, only faster (False: MuJoCo's full
-            pipeline, for comparison).
+        skip_unused_physics: Set the bits of :func:`~maup_mj.swarm_model.flight_disable_flags`
+            and, with the bemt rotor, fly models without motors and sensors: bit-identical
+            trajectories, only faster (False: MuJoCo's full pipeline, for comparison).
         waypoint_mode: ``"stop"`` (fly, then hover on the waypoint) or ``"through"`` (arrive
             at the waypoint at the slot end and carry on); see
             :mod:`maup_mj.controllers.governor`.
-        split_worlds: With fewer worlds than ``threads`` and no arena, each world's drones
-            go into ``threads`` models or more (at most ``drones_per_model`` each): one world
-            steps on every core, bit-identically.
+        split_worlds: With fewer worlds than ``threads`` and no arena (default), each
+            world's drones go into ``threads`` models or more (at most ``drones_per_model``
+            each): one world steps on every core, bit-identically. False keeps each world in
+            one model (world 0 whole in :attr:`data`).
 
     Attributes:
         swarm: Swarm model of the first physics chunk (all worlds when there is one chunk;
             element names always carry the batch-wide world and drone index).
         model: Its compiled model.
-        data: Its data (world 0, unless split; :meth:`positions_m` reads every chunk).
+        data: Its data (world 0, or its first part if split; :meth:`positions_m` reads all).
 
     Raises:
         ValueError: On a bad argument, or clocks that are not integer multiples of each other.
@@ -156,7 +155,7 @@ class MujocoBackend(PicklableBackend):
         threads: int | None = None,
         waypoint_mode: str = DEFAULT_WAYPOINT_MODE,
         skip_unused_physics: bool = True,
-        split_worlds: bool = False,
+        split_worlds: bool = True,
     ) -> None:
         arguments.check_problem(config, n_worlds)
         arguments.check_positive("control_hz", control_hz, "Hz")

@@ -199,7 +199,7 @@ def test_bad_composition_arguments() -> None:
 
 @pytest.fixture(scope="module")
 def hover_run() -> tuple[MujocoBackend, list, np.ndarray]:
-    backend = _momentum_backend(TWO_UAVS)
+    backend = _momentum_backend(TWO_UAVS, split_worlds=False)  # world 0 whole in backend.data
     start = _start(backend)
     thrust_sums = []
 
@@ -410,6 +410,12 @@ def test_a_world_split_over_models_flies_bit_identically(rotor_model: str) -> No
     assert names == [["drone_0/quadrotor", "drone_1/quadrotor"], ["drone_2/quadrotor"]]
 
 
+def test_one_world_is_split_over_the_threads_by_default() -> None:
+    assert _Backend(TWO_UAVS, 1, threads=2).n_physics_models == 2
+    assert _Backend(TWO_UAVS, 1, threads=1).n_physics_models == 1
+    assert _Backend(TWO_UAVS, 1, threads=2, split_worlds=False).n_physics_models == 1
+
+
 def test_worlds_are_not_split_with_enough_worlds_or_one_drone() -> None:
     assert _Backend(TWO_UAVS, 2, threads=2, split_worlds=True).n_physics_models == 1
     assert _Backend(ONE_UAV, 1, threads=2, split_worlds=True).n_physics_models == 1
@@ -560,7 +566,7 @@ def test_wind_costs_power_and_is_held_against() -> None:
 
 
 def test_non_finite_state_raises() -> None:
-    backend = _momentum_backend(TWO_UAVS)
+    backend = _momentum_backend(TWO_UAVS, split_worlds=False)  # world 0 whole in backend.data
     start = _start(backend)
     backend.data.qvel[backend.swarm.qvel_index[0, 1, 0]] = np.nan
     with pytest.raises(SimulationDivergedError, match=r"world 0, drone 1 \('drone_1/'\)"):

@@ -172,30 +172,28 @@ def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple
 
 
 def _layouts(config: MAUPConfig, n_worlds: int) -> dict[str, Any]:
-    """The default backend ("") and the other layouts of the same worlds worth comparing."""
+    """The default backend ("") and, when it has several models (chunks of worlds, or one
+    world split over the threads), the same worlds in one model ("_one_model")."""
     # deferred: imports numba
     from maup_mj.mujoco_backend import MujocoBackend
 
     backend = MujocoBackend(config, n_worlds)
     layouts = {"": backend}
     if backend.n_physics_models > 1:
-        layouts["_one_model"] = MujocoBackend(config, n_worlds, drones_per_model=None)
-    if n_worlds < backend.threads and config.scenario.n_uavs > 1:
-        # Each world's drones over several models (MujocoBackend's split_worlds).
-        layouts["_split_worlds"] = MujocoBackend(config, n_worlds, split_worlds=True)
+        layouts["_one_model"] = MujocoBackend(
+            config, n_worlds, drones_per_model=None, split_worlds=False
+        )
     return layouts
 
 
 def _layout_entries(layouts: dict[str, Any], best: dict[str, float]) -> dict[str, Any]:
-    """The bare and stack figures of the layouts other than the default."""
-    entry: dict[str, Any] = {}
-    for suffix in ("_one_model", "_split_worlds"):
-        if suffix in layouts:
-            entry[f"bare{suffix}_steps_per_s"] = best["bare" + suffix]
-            entry[f"stack{suffix}_steps_per_s"] = best["stack" + suffix]
-    if "_split_worlds" in layouts:
-        entry["split_worlds_physics_models"] = layouts["_split_worlds"].n_physics_models
-    return entry
+    """The bare and stack figures of the one-model layout, when there is one."""
+    if "_one_model" not in layouts:
+        return {}
+    return {
+        "bare_one_model_steps_per_s": best["bare_one_model"],
+        "stack_one_model_steps_per_s": best["stack_one_model"],
+    }
 
 
 def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
@@ -286,6 +284,7 @@ def _controller_us(backend: Any, seconds: float) -> float:
         np.array(qpos[:, :3]), np.array(qvel[:, :3]), np.array(qpos[:, 3:7]), np.array(qvel[:, 3:])
     )
     reference = ReferenceSample.hover(np.array(qpos[:, :3]))
+    backend.controller(state, reference)  # compiles on the first call
     best = float("inf")
     deadline = time.perf_counter() + seconds
     while time.perf_counter() < deadline:
@@ -433,14 +432,6 @@ def print_physics(figures: dict[str, Any]) -> None:
             print(
                 f"{'':>6} {'':>6} {1:>6} {bare:>12,.0f} {stack:>12,.0f} {stack / bare:>7.1%}"
                 "  (the same worlds in one model)"
-            )
-        if "bare_split_worlds_steps_per_s" in row:
-            bare = row["bare_split_worlds_steps_per_s"]
-            stack = row["stack_split_worlds_steps_per_s"]
-            models = row["split_worlds_physics_models"]
-            print(
-                f"{'':>6} {'':>6} {models:>6} {bare:>12,.0f} {stack:>12,.0f} {stack / bare:>7.1%}"
-                "  (split_worlds=True: each world's drones over several models)"
             )
     if "scaling" in figures:
         scaling = figures["scaling"]

@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 
 from maup_mj.atomic import write_json
 from maup_mj.camera_grid import GridLayout, resolve_cameras
+from maup_mj.controllers.rotation import quaternion_to_matrix
 from maup_mj.energy import slot_energy_j
 from maup_mj.monitoring import TrafficMonitor
 from maup_mj.params import MAUPConfig, ScenarioParams
@@ -69,13 +70,11 @@ def live_power_w(backend: Any) -> np.ndarray:
     """
     if getattr(backend, "bemt", False):
         return backend.electrical_power_w()[0]
-    swarm = backend.swarm
-    data = backend.data
-    thrust = data.sensordata[swarm.thrust_sensor_index[0]]  # (M, 4)
-    hub = data.sensordata[swarm.velocimeter_index[0]]  # (M, 4, 3), rotor (body) frame
+    thrust = backend.rotor_thrusts_n()[0]  # (M, 4)
+    hub = backend.rotor_inflow_mps()[0]  # (M, 4, 3), rotor (body) frame
     wind = np.asarray(getattr(backend, "wind_mps", np.zeros(3)), dtype=float)
     if np.any(wind != 0.0):
-        rotation = data.xmat[swarm.body_ids[0]].reshape(-1, 3, 3)  # body -> world
+        rotation = quaternion_to_matrix(backend.orientations_wxyz()[0])  # body -> world
         hub = hub - np.einsum("mji,j->mi", rotation, wind)[:, None, :]
     terms = backend.power_model.evaluate(
         thrust, hub[..., 2], np.hypot(hub[..., 0], hub[..., 1]), check_inputs=False
