@@ -87,13 +87,12 @@ class MujocoFrameRenderer(FrameRenderer):
             self.traffic = TrafficModel.from_seed(
                 scenario, TRAFFIC_SEED, n_vehicles=DEFAULT_N_VEHICLES
             )
-            fovy = float(backend.model.cam_fovy[int(source.camera_ids[0, 0])])
             swarm = build_swarm(
                 1,
                 world.n_uavs,
                 world.config.power,
                 arena=build_highway_arena(scenario, self.traffic),
-                camera_fovy_deg=fovy,
+                camera_fovy_deg=source.camera_fovy_deg,
             )
             self.model, self.data, prefixes = (
                 swarm.model,

@@ -114,8 +114,8 @@ class MujocoBackend(PicklableBackend):
             (default): :func:`~maup_mj.mujoco_arguments.available_cores`. Results do not
             depend on it (tested bit for bit).
         skip_unused_physics: Set the bits of :func:`~maup_mj.swarm_model.flight_disable_flags`
-            and, with the bemt rotor, fly models without motors and sensors: bit-identical
-            trajectories, only faster (False: MuJoCo's full pipeline, for comparison).
+            and, with the bemt rotor, fly models without motors and sensors (and, without an
+            arena, without drone geoms, sites and cameras): bit-identical, only faster.
         waypoint_mode: ``"stop"`` (fly, then hover on the waypoint) or ``"through"`` (arrive
             at the waypoint at the slot end and carry on); see
             :mod:`maup_mj.controllers.governor`.
@@ -180,7 +180,8 @@ class MujocoBackend(PicklableBackend):
             split_worlds and arena is None, self.n_worlds, self.n_uavs, threads, drones_per_model
         )
         motors = not (rotor_model == "bemt" and skip_unused_physics)
-        self._build_physics(drones_per_model, arena, camera_fovy_deg, parts, motors)
+        visuals = motors or arena is not None  # an arena's model is rendered
+        self._build_physics(drones_per_model, arena, camera_fovy_deg, parts, (motors, visuals))
         self._set_clocks(control_hz, max_accel_mps2)
         self.wind_mps = wind
         self.power_every_physics_step = bool(power_every_physics_step)
@@ -204,17 +205,16 @@ class MujocoBackend(PicklableBackend):
         arena: object | None,
         camera_fovy_deg: float | None,
         parts_per_world: int,
-        motors: bool,
+        keep: tuple[bool, bool],
     ) -> None:
-        """The physics chunks and the first chunk's swarm, model and data; without
-        ``motors`` (the bemt rotor writes its own forces) models without motor actuators and
-        sensors (:func:`maup_mj.swarm_model.without_motors`)."""
+        """The physics chunks and the first chunk's swarm, model and data; ``keep`` =
+        (motors, visuals): see :func:`maup_mj.mujoco_chunks.build_physics_chunks`."""
         worlds = arguments.worlds_per_chunk(
             self.n_worlds, self.n_uavs, drones_per_model, arena is not None
         )
         layouts = chunk_layouts(self.n_worlds, self.n_uavs, worlds, parts_per_world)
         self._chunks = build_physics_chunks(
-            self.config, self.n_worlds, layouts, arena, camera_fovy_deg, motors
+            self.config, self.n_worlds, layouts, arena, camera_fovy_deg, *keep
         )
         self.swarm: SwarmModel = self._chunks[0].swarm
         self.model: mujoco.MjModel = self.swarm.model

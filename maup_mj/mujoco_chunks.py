@@ -40,7 +40,7 @@ from maup_mj.motor import MotorConstants
 from maup_mj.params import MAUPConfig
 from maup_mj.propulsion import Propulsion
 from maup_mj.rotor_power import RotorPowerBuffers
-from maup_mj.swarm_model import SwarmModel, build_swarm, without_motors
+from maup_mj.swarm_model import SwarmModel, build_swarm, without_motors, without_visuals
 
 
 def affine_view(array: np.ndarray, index: np.ndarray) -> np.ndarray | None:
@@ -184,9 +184,12 @@ def build_physics_chunks(
     arena: object | None,
     camera_fovy_deg: float | None,
     motors: bool = True,
+    visuals: bool = True,
 ) -> list[PhysicsChunk]:
     """One chunk per layout (see :func:`chunk_layouts`), drones in batch order; without
-    ``motors``, models without motor actuators and sensors (:func:`without_motors`).
+    ``motors``, models without motor actuators and sensors (:func:`without_motors`), and
+    without ``visuals`` also without the drones' geoms, sites and cameras
+    (:func:`without_visuals`).
 
     Raises:
         ValueError: If the vehicle's centre of mass is not at its body origin.
@@ -207,6 +210,8 @@ def build_physics_chunks(
         )
         if not motors:
             swarm = without_motors(swarm)
+        if not visuals:  # needs the motors gone: their transmissions and sensors use sites
+            swarm = without_visuals(swarm)
         # A diverging state must surface as an error, not as a silent MuJoCo reset.
         swarm.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         if np.any(swarm.model.body_ipos[swarm.body_ids.ravel()] != 0.0):

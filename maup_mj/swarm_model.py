@@ -96,8 +96,11 @@ class SwarmModel:
         accelerometer_index: sensordata indices of the IMU accelerometer, (B, M, 3).
         quat_index: sensordata indices of the IMU framequat, (B, M, 4).
 
+        camera_fovy_deg: Vertical field of view of the nadir cameras [deg] (kept when
+            :func:`without_visuals` removes them).
+
     The actuator and sensor index fields are -1 in a swarm without motors (see
-    :func:`without_motors`).
+    :func:`without_motors`), the site and camera ids in one without visuals.
     """
 
     model: mujoco.MjModel
@@ -119,6 +122,7 @@ class SwarmModel:
     gyro_index: np.ndarray
     accelerometer_index: np.ndarray
     quat_index: np.ndarray
+    camera_fovy_deg: float
 
     @property
     def n_drones(self) -> int:
@@ -130,6 +134,12 @@ class SwarmModel:
         """False for a swarm made by :func:`without_motors` (its motor and sensor indices
         are -1)."""
         return bool(np.all(self.actuator_ids >= 0))
+
+    @property
+    def has_visuals(self) -> bool:
+        """False for a swarm made by :func:`without_visuals` (no drone geoms, sites or
+        cameras)."""
+        return bool(np.all(self.camera_ids >= 0))
 
 
 def _check_count(name: str, value: int) -> None:
@@ -342,8 +352,7 @@ def build_swarm(
     model = parent.compile()
 
     flat = [p for row in prefixes for p in row]
-    shape = (n_worlds, n_uavs)
-    indices = _drone_indices(model, flat, shape)
+    indices = _drone_indices(model, flat, (n_worlds, n_uavs))
     vehicle = _checked_vehicle(model, flat, yaw_moment)
     return SwarmModel(
         model=model,
@@ -354,7 +363,8 @@ def build_swarm(
         vehicle=vehicle,
         power=power,
         **indices,
-        **_imu_indices(model, flat, shape),
+        **_imu_indices(model, flat, (n_worlds, n_uavs)),
+        camera_fovy_deg=float(model.cam_fovy[indices["camera_ids"][0, 0]]),
     )
 
 
@@ -480,26 +490,71 @@ def without_motors(swarm: SwarmModel) -> SwarmModel:
     if not swarm.has_motors:
         raise ValueError("the swarm has no motors to remove")
     spec = swarm.spec.copy()
-    drones = tuple(prefix for row in swarm.prefixes for prefix in row)
     for element in (*spec.sensors, *spec.actuators):  # sensors first: some read the motors
-        if element.name.startswith(drones):
+        if element.name.startswith(_drone_prefixes(swarm)):
             spec.delete(element)
-    model = spec.compile()
-    model.opt.disableflags = swarm.model.opt.disableflags
-    model.opt.enableflags = swarm.model.opt.enableflags
-    for count in ("nbody", "njnt", "ngeom", "nsite", "ncam"):
-        if getattr(model, count) != getattr(swarm.model, count):
-            raise RuntimeError(f"removing the motors changed {count}")
-    absent = {
-        name: np.full(getattr(swarm, name).shape, -1, dtype=np.int64)
-        for name in (
-            "actuator_ids",
-            "act_index",
-            "velocimeter_index",
-            "thrust_sensor_index",
-            "gyro_index",
-            "accelerometer_index",
-            "quat_index",
-        )
+    model = _recompiled(spec, swarm.model, ("nbody", "njnt", "ngeom", "nsite", "ncam"))
+    absent = _absent(
+        swarm,
+        "actuator_ids",
+        "act_index",
+        "velocimeter_index",
+        "thrust_sensor_index",
+        "gyro_index",
+        "accelerometer_index",
+        "quat_index",
+    )
+    return replace(swarm, model=model, spec=spec, **absent)
+
+
+def without_visuals(swarm: SwarmModel) -> SwarmModel:
+    """``swarm`` (already :func:`without_motors`) recompiled without the drones' geoms,
+    sites and cameras.
+
+    For physics nobody renders: the drones' geoms never collide (``contype = conaffinity =
+    0``) and carry no mass (the body inertia is given explicitly), yet ``mj_step`` places
+    every geom, site and camera at every step; with the motors gone that is about a third of
+    its time (``maup-mj bench physics``). Bodies and joints keep their order and indices;
+    the site and camera ids become -1 and :attr:`SwarmModel.camera_fovy_deg` keeps the
+    cameras' field of view. The trajectory is bit-identical (tests/test_mujoco_backend.py).
+
+    Raises:
+        ValueError: If ``swarm`` still has motors (their transmissions and sensors use the
+            sites) or has no visuals already.
+    """
+    if swarm.has_motors or not swarm.has_visuals:
+        raise ValueError("without_visuals needs a swarm without motors that has visuals")
+    spec = swarm.spec.copy()
+    for element in (*spec.cameras, *spec.sites, *spec.geoms):
+        if element.name.startswith(_drone_prefixes(swarm)):
+            spec.delete(element)
+    model = _recompiled(spec, swarm.model, ("nbody", "njnt"))
+    drones = swarm.body_ids.ravel()
+    for owner in (model.geom_bodyid, model.site_bodyid, model.cam_bodyid):
+        if np.isin(owner, drones).any():
+            raise RuntimeError("a drone geom, site or camera without the drone's name prefix")
+    return replace(swarm, model=model, spec=spec, **_absent(swarm, "thrust_site_ids", "camera_ids"))
+
+
+def _drone_prefixes(swarm: SwarmModel) -> tuple[str, ...]:
+    return tuple(prefix for row in swarm.prefixes for prefix in row)
+
+
+def _recompiled(
+    spec: mujoco.MjSpec, model: mujoco.MjModel, kept: tuple[str, ...]
+) -> mujoco.MjModel:
+    """``spec`` compiled with ``model``'s option flags; the ``kept`` counts must not change."""
+    compiled = spec.compile()
+    compiled.opt.disableflags = model.opt.disableflags
+    compiled.opt.enableflags = model.opt.enableflags
+    for count in kept:
+        if getattr(compiled, count) != getattr(model, count):
+            raise RuntimeError(f"removing elements changed {count}")
+    return compiled
+
+
+def _absent(swarm: SwarmModel, *names: str) -> dict[str, np.ndarray]:
+    """Index fields ``names`` of ``swarm`` filled with -1 (read-only)."""
+    return {
+        name: _readonly(np.full(getattr(swarm, name).shape, -1, dtype=np.int64)) for name in names
     }
-    return replace(swarm, model=model, spec=spec, **{k: _readonly(v) for k, v in absent.items()})

@@ -22,6 +22,7 @@ from maup_mj.swarm_model import (
     drone_prefix,
     flight_disable_flags,
     without_motors,
+    without_visuals,
 )
 from maup_mj.vehicle import yaw_moment_for_power
 
@@ -136,6 +137,36 @@ def test_a_swarm_without_motors_keeps_every_other_element_and_index() -> None:
         without_motors(bare)
 
 
+def test_a_swarm_without_visuals_keeps_its_bodies_joints_and_inertia() -> None:
+    swarm = without_motors(build_swarm(2, 3, PAPER_POWER, camera_fovy_deg=50.0))
+    flight = without_visuals(swarm)
+    full, stripped = swarm.model, flight.model
+    drones = swarm.body_ids.ravel()
+    assert np.isin(full.geom_bodyid, drones).sum() == 6 * 11 and full.ncam == 6 * 2
+    assert not np.isin(stripped.geom_bodyid, drones).any()
+    assert (stripped.nsite, stripped.ncam) == (0, 0)
+    assert stripped.ngeom == full.ngeom - 6 * 11  # the ground plane stays
+    for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "jnt_qposadr"):
+        np.testing.assert_array_equal(getattr(stripped, field), getattr(full, field))
+    np.testing.assert_array_equal(flight.qvel_index, swarm.qvel_index)
+    assert flight.vehicle == swarm.vehicle and flight.camera_fovy_deg == 50.0
+    assert swarm.has_visuals and not flight.has_visuals
+    assert np.all(flight.camera_ids == -1) and np.all(flight.thrust_site_ids == -1)
+    with pytest.raises(ValueError, match="without motors that has visuals"):
+        without_visuals(flight)
+    with pytest.raises(ValueError, match="without motors that has visuals"):
+        without_visuals(build_swarm(1, 1, PAPER_POWER))
+
+
+def test_models_keep_their_visuals_where_they_are_rendered_or_carry_motors() -> None:
+    """Without an arena nobody renders the physics models (env.render() composes its own
+    scene), so the bemt rotor's models drop the drones' geoms, sites and cameras."""
+    assert not _Backend(TWO_UAVS, 2).swarm.has_visuals
+    assert _Backend(TWO_UAVS, 1, arena=mujoco.MjSpec()).swarm.has_visuals
+    assert _momentum_backend(TWO_UAVS, 2).swarm.has_visuals
+    assert _Backend(TWO_UAVS, 2, skip_unused_physics=False).swarm.has_visuals
+
+
 @pytest.mark.parametrize(
     ("rotor_model", "skip", "motors"),
     [("bemt", True, False), ("bemt", False, True), ("momentum-constant-speed", True, True)],
@@ -166,6 +197,7 @@ def test_composed_numbers_match_params(power: PowerParams) -> None:
         yaw_moment_for_power(vehicle, power.hover_power_w, power.tip_speed_mps)
     )
     np.testing.assert_array_equal(swarm.model.cam_fovy[swarm.camera_ids], 55.0)
+    assert swarm.camera_fovy_deg == 55.0
     assert swarm.model.opt.timestep == pytest.approx(0.002)
     assert swarm.model.opt.density == 0.0
 
@@ -427,7 +459,7 @@ def test_worlds_are_not_split_with_enough_worlds_or_one_drone() -> None:
 @pytest.mark.parametrize("rotor_model", ["bemt", "momentum-constant-speed"])
 def test_skipping_unused_mujoco_stages_changes_nothing(rotor_model: str) -> None:
     """The disable bits of flight_disable_flags, and with the bemt rotor the models without
-    motors, leave two slots bit-identical."""
+    motors and visuals, leave two slots bit-identical."""
     bits = mujoco.mjtDisableBit
     runs = []
     for skip in (True, False):
@@ -439,6 +471,7 @@ def test_skipping_unused_mujoco_stages_changes_nothing(rotor_model: str) -> None
             backend.fly_slot(start[..., :2] + np.array([-5.0, 30.0]), _all(backend)),
         ]
         assert (backend.models[0].nu == 0) == (skip and rotor_model == "bemt")
+        assert backend.swarm.has_visuals == (not skip or rotor_model != "bemt")
         runs.append((flags, results, np.array(backend.data.qpos), np.array(backend.data.qvel)))
     (skipped, fast, qpos_a, qvel_a), (full, slow, qpos_b, qvel_b) = runs
     always = (

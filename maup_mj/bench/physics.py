@@ -9,12 +9,14 @@ run and on the same models:
   the models were compiled with (MuJoCo's full pipeline: collision detection, constraint
   solver, sensors, actuation);
 * ``bare with motors`` (bemt rotor only): ``mj_step`` of the same worlds in models that keep
-  the motor actuators and sensors of ``assets/quadrotor.xml``, full pipeline: MuJoCo on the
-  swarm as the MJCF describes it. The bemt rotor applies its own forces, so the backend
-  flies models without motors (:func:`maup_mj.swarm_model.without_motors`), whose ``mj_step``
-  is much cheaper (MuJoCo computes every site transmission's moment arm at every step, with
-  actuation disabled too); ``ratio_with_motors`` compares the stack with MuJoCo on the
-  model it was given;
+  the motor actuators, sensors, geoms, sites and cameras of ``assets/quadrotor.xml``, full
+  pipeline: MuJoCo on the swarm as the MJCF describes it. The bemt rotor applies its own
+  forces, so the backend flies models without motors
+  (:func:`maup_mj.swarm_model.without_motors`) and, with no arena to render, without the
+  drones' geoms, sites and cameras (:func:`~maup_mj.swarm_model.without_visuals`), whose
+  ``mj_step`` is much cheaper (MuJoCo computes every site transmission's moment arm and
+  places every geom, site and camera at every step); ``ratio_with_motors`` compares the
+  stack with MuJoCo on the model it was given;
 * ``bare flight options``: the same as ``bare`` with the stages the backend skips in flight switched
   off (:func:`maup_mj.swarm_model.flight_disable_flags`: contacts and the constraint solver,
   since no contact is possible; sensors and actuation with the bemt rotor, whose forces the
