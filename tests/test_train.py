@@ -203,6 +203,18 @@ def test_args_validation_names_the_bad_value() -> None:
         Args(waypoint_mode="glide")
     with pytest.raises(ValueError, match="rotor_model"):
         Args(rotor_model="jet")
+    with pytest.raises(ValueError, match="threads = 0 must be an integer >= 1"):
+        Args(threads=0)
+
+
+def test_physics_threads_reach_the_environment_but_not_the_checkpoint() -> None:
+    """Results do not depend on the thread count, so the backend options stored with a
+    checkpoint (and used to rebuild its environment elsewhere) leave it out."""
+    args = Args(backend="mujoco", threads=1)
+    assert args.env_kwargs == {**args.backend_kwargs, "threads": 1}
+    assert "threads" not in args.backend_kwargs
+    assert "threads" not in Args(backend="mujoco").env_kwargs
+    assert Args(threads=1).env_kwargs == {}
 
 
 def test_train_command_maps_flags_to_args() -> None:
@@ -211,7 +223,7 @@ def test_train_command_maps_flags_to_args() -> None:
     ns = parser.parse_args(
         "train --algo ddpg --backend kinematic --hidden 16 --uavs 3 --speed 15 --episodes 40 --seed 7 "
         "--out runs/x --worlds 4 --lr 5e-4 --tau 0.1 --eval-every 20 --params zeng --no-tensorboard "
-        "--init-from a.pt --critic-hidden none".split()
+        "--init-from a.pt --critic-hidden none --threads 2".split()
     )
     from maup_mj.train.arguments import dataclass_from_namespace
 
@@ -232,6 +244,7 @@ def test_train_command_maps_flags_to_args() -> None:
         "zeng",
     )
     assert args.init_from == "a.pt" and args.critic_hidden is None and args.tensorboard is False
+    assert args.threads == 2
     assert args.learner_params().critic_lr == pytest.approx(5e-3)
     help_text = parser._subparsers._group_actions[0].choices["train"].format_help()  # type: ignore[union-attr]
     assert "soft-update rate of the target networks" in help_text

@@ -39,6 +39,7 @@ RESUME_OVERRIDES = (
     "progress",
     "tensorboard",
     "save_replay",
+    "threads",
 )
 """Args a resumed run may take from the command line; all others come from the checkpoint
 (giving one of those with another value than the stored one is an error)."""

@@ -62,6 +62,9 @@ class Args(ScenarioOptions):
     waypoint_mode: str = DEFAULT_WAYPOINT_MODE
     """MuJoCo backend: 'stop' flies, then hovers on each waypoint; 'through' arrives at the
     waypoint at the slot end and carries on"""
+    threads: int | None = None
+    """MuJoCo backend: threads stepping the physics chunks in parallel (default: the cores
+    available to the process; results do not depend on it, so a resumed run may change it)"""
     worlds: int | None = None
     """parallel worlds B per environment step (None: 16 kinematic, 8 mujoco)"""
     episodes: int = 2000
@@ -160,6 +163,13 @@ class Args(ScenarioOptions):
         return {"rotor_model": self.rotor_model, "waypoint_mode": self.waypoint_mode}
 
     @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """:attr:`backend_kwargs` plus the physics threads (on MuJoCo, when given)."""
+        if self.backend != "mujoco" or self.threads is None:
+            return self.backend_kwargs
+        return {**self.backend_kwargs, "threads": self.threads}
+
+    @property
     def critic_width(self) -> int:
         """Critic hidden width actually used."""
         return self.critic_hidden if self.critic_hidden is not None else max(self.hidden, 128)
@@ -207,8 +217,10 @@ def _check_counts(args: Args) -> None:
             value = getattr(args, name)
             if not isinstance(value, int) or value < minimum:
                 raise ValueError(f"{name} = {value!r} must be an integer >= {minimum}")
-    if args.worlds is not None and (not isinstance(args.worlds, int) or args.worlds < 1):
-        raise ValueError(f"worlds = {args.worlds!r} must be an integer >= 1")
+    for name in ("worlds", "threads"):
+        value = getattr(args, name)
+        if value is not None and (not isinstance(value, int) or value < 1):
+            raise ValueError(f"{name} = {value!r} must be an integer >= 1")
     width = args.critic_hidden
     if width is not None and (not isinstance(width, int) or width < 1):
         raise ValueError(f"critic_hidden = {width!r} must be >= 1")

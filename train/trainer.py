@@ -183,7 +183,7 @@ def _start_run(args: Args, out: Path, resumed: dict[str, Any] | None) -> _Run:
     initialise from ``--init-from``; write args.json and open the logs."""
     rng = seed_everything(args.seed, args.torch_threads)
     config = make_config(args)
-    env = BatchedMAUPEnv(config, args.n_worlds, args.backend, args.backend_kwargs)
+    env = BatchedMAUPEnv(config, args.n_worlds, args.backend, args.env_kwargs)
     learner = make_learner(args, env.n_uavs, env.obs_dim, env.state_dim, env.action_dim)
     buffer = ReplayBuffer(
         args.buffer_size, env.n_uavs, env.obs_dim, env.state_dim, env.action_dim, rng
@@ -260,7 +260,7 @@ def _evaluate(run: _Run, episodes: int, rounds: int) -> None:
         args.eval_episodes,
         eval_seed(args.seed),
         f"{args.algo}-h{args.hidden}",
-        args.backend_kwargs,
+        args.env_kwargs,
     )
     run.last_eval = evaluation_record(result, episodes)
     run.logs.log_evaluation(run.last_eval)
