@@ -94,10 +94,30 @@ def check_drones_per_model(drones_per_model: object) -> None:
         raise ValueError(f"drones_per_model must be an int >= 1 or None, got {drones_per_model!r}")
 
 
+PHYSICS_THREADS_VARIABLE = "MAUP_MJ_PHYSICS_THREADS"
+"""Environment variable that caps the default physics threads (a sweep trial sets it to the
+cores it reserves, so that trials side by side do not oversubscribe the machine)."""
+
+
+def default_threads() -> int:
+    """Physics threads when none are given: :func:`available_cores`, capped by
+    ``$MAUP_MJ_PHYSICS_THREADS`` when set.
+
+    Raises:
+        ValueError: If the variable is set to anything but an integer >= 1.
+    """
+    text = os.environ.get(PHYSICS_THREADS_VARIABLE, "").strip()
+    if not text:
+        return available_cores()
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(f"{PHYSICS_THREADS_VARIABLE} = {text!r} must be an integer >= 1")
+    return min(available_cores(), int(text))
+
+
 def resolved_threads(threads: object) -> int:
-    """The worker thread count (None: :func:`available_cores`)."""
+    """The worker thread count (None: :func:`default_threads`)."""
     if threads is None:
-        threads = available_cores()
+        threads = default_threads()
     if not _is_count(threads):
         raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
     return int(threads)

@@ -111,7 +111,7 @@ class MujocoBackend(PicklableBackend):
             of once per control period (slower; for accuracy checks).
         threads: Worker threads that step the physics chunks of the compiled slot loop in
             parallel (the kernels release the GIL); 1 steps them one after another; None
-            (default): :func:`~maup_mj.mujoco_arguments.available_cores`. Results do not
+            (default): :func:`~maup_mj.mujoco_arguments.default_threads`. Results do not
             depend on it (tested bit for bit).
         skip_unused_physics: Set the bits of :func:`~maup_mj.swarm_model.flight_disable_flags`
             and, with the bemt rotor, fly models without motors and sensors (and, without an

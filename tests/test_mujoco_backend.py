@@ -442,6 +442,21 @@ def test_a_world_split_over_models_flies_bit_identically(rotor_model: str) -> No
     assert names == [["drone_0/quadrotor", "drone_1/quadrotor"], ["drone_2/quadrotor"]]
 
 
+def test_the_default_threads_respect_the_physics_threads_variable(monkeypatch) -> None:
+    from maup_mj.mujoco_arguments import PHYSICS_THREADS_VARIABLE, available_cores, default_threads
+
+    monkeypatch.delenv(PHYSICS_THREADS_VARIABLE, raising=False)
+    assert default_threads() == available_cores()
+    monkeypatch.setenv(PHYSICS_THREADS_VARIABLE, "1")
+    assert default_threads() == 1 and _Backend(TWO_UAVS, 1).threads == 1
+    monkeypatch.setenv(PHYSICS_THREADS_VARIABLE, str(available_cores() + 7))
+    assert default_threads() == available_cores()
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv(PHYSICS_THREADS_VARIABLE, bad)
+        with pytest.raises(ValueError, match=f"{PHYSICS_THREADS_VARIABLE} = '{bad}' must be"):
+            default_threads()
+
+
 def test_one_world_is_split_over_the_threads_by_default() -> None:
     assert _Backend(TWO_UAVS, 1, threads=2).n_physics_models == 2
     assert _Backend(TWO_UAVS, 1, threads=1).n_physics_models == 1

@@ -192,6 +192,16 @@ def test_bad_sweep_values_name_the_option_and_the_type(
         coerce_value(value, annotation, "x")
 
 
+def test_a_train_trial_reserves_its_physics_threads_and_caps_the_default() -> None:
+    from maup_mj.distributed.trial import thread_environment
+    from maup_mj.mujoco_arguments import PHYSICS_THREADS_VARIABLE
+
+    assert make_trial("train", {"backend": "mujoco"}).num_cpus == 1
+    assert make_trial("train", {"backend": "mujoco", "threads": 2}).num_cpus == 2
+    # Trials side by side: each one's default physics threads are capped to its cores.
+    assert thread_environment(1)[PHYSICS_THREADS_VARIABLE] == "1"
+
+
 def test_trial_key_depends_only_on_non_default_options() -> None:
     base = make_trial("train", {"lr": 5e-4, "seed": 2})
     assert make_trial("train", {"seed": 2, "lr": 0.0005}).key == base.key

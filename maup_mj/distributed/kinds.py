@@ -385,7 +385,7 @@ register_trial_kind(
         },
         check=_check_train,
         input_files=_train_inputs,
-        num_cpus=lambda options: options.torch_threads,
+        num_cpus=lambda options: max(options.torch_threads, options.threads or 1),
         description="maup-mj train, then evaluation of its checkpoint (options: train's + final_*)",
     )
 )

@@ -39,8 +39,10 @@ THREAD_VARIABLES = (
     "MKL_NUM_THREADS",
     "OPENBLAS_NUM_THREADS",
     "NUMBA_NUM_THREADS",
+    "MAUP_MJ_PHYSICS_THREADS",
 )
-"""Environment variables that cap the thread pools of torch, NumPy's BLAS and numba."""
+"""Environment variables that cap the thread pools of torch, NumPy's BLAS, numba and the
+MuJoCo backend's physics threads (:func:`maup_mj.mujoco_arguments.default_threads`)."""
 
 
 @dataclass(frozen=True)
