@@ -231,12 +231,15 @@ def test_grids_asking_for_the_same_run_share_one_trial(tmp_path: Path) -> None:
     assert len(sweep.trials) == 3
 
 
-def test_execute_trial_equals_a_direct_evaluation() -> None:
+def test_execute_trial_equals_a_direct_evaluation(monkeypatch) -> None:
     from maup_mj.distributed.kinds import EvalOptions
     from maup_mj.distributed.runners import eval_config
+    from maup_mj.distributed.trial import THREAD_VARIABLES
     from maup_mj.evaluation import evaluate
     from maup_mj.registry import load_policy
 
+    for name in THREAD_VARIABLES:  # the trial caps them in this process; undone afterwards
+        monkeypatch.setenv(name, "1")
     trial = make_trial("eval", {"policy": "random", "seed": 4, **SMALL_EVAL})
     outcome = execute_trial(trial)
     assert outcome.status == "ok", outcome.error
