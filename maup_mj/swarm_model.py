@@ -95,7 +95,6 @@ class SwarmModel:
         gyro_index: sensordata indices of the IMU gyro, (B, M, 3).
         accelerometer_index: sensordata indices of the IMU accelerometer, (B, M, 3).
         quat_index: sensordata indices of the IMU framequat, (B, M, 4).
-
         camera_fovy_deg: Vertical field of view of the nadir cameras [deg] (kept when
             :func:`without_visuals` removes them).
 
@@ -489,9 +488,9 @@ def without_motors(swarm: SwarmModel) -> SwarmModel:
     """
     if not swarm.has_motors:
         raise ValueError("the swarm has no motors to remove")
-    spec = swarm.spec.copy()
+    spec, prefixes = swarm.spec.copy(), _drone_prefixes(swarm)
     for element in (*spec.sensors, *spec.actuators):  # sensors first: some read the motors
-        if element.name.startswith(_drone_prefixes(swarm)):
+        if element.name.startswith(prefixes):
             spec.delete(element)
     model = _recompiled(spec, swarm.model, ("nbody", "njnt", "ngeom", "nsite", "ncam"))
     absent = _absent(
@@ -524,9 +523,9 @@ def without_visuals(swarm: SwarmModel) -> SwarmModel:
     """
     if swarm.has_motors or not swarm.has_visuals:
         raise ValueError("without_visuals needs a swarm without motors that has visuals")
-    spec = swarm.spec.copy()
+    spec, prefixes = swarm.spec.copy(), _drone_prefixes(swarm)
     for element in (*spec.cameras, *spec.sites, *spec.geoms):
-        if element.name.startswith(_drone_prefixes(swarm)):
+        if element.name.startswith(prefixes):
             spec.delete(element)
     model = _recompiled(spec, swarm.model, ("nbody", "njnt"))
     drones = swarm.body_ids.ravel()
@@ -537,6 +536,7 @@ def without_visuals(swarm: SwarmModel) -> SwarmModel:
 
 
 def _drone_prefixes(swarm: SwarmModel) -> tuple[str, ...]:
+    """Name prefix of every drone of ``swarm``, flat."""
     return tuple(prefix for row in swarm.prefixes for prefix in row)
 
 
