@@ -166,9 +166,9 @@ class _Updates:
 
     def during(self, step: Callable[[], Any]) -> Any:
         """``step()``; overlapped, this slot's updates run meanwhile (both finish first)."""
-        if self._pool is None or len(self.buffer) < self.batch_size:
+        if self._pool is None:
             return step()
-        batches = [self.buffer.sample(self.batch_size) for _ in range(self.per_slot)]
+        batches = self._batches()
         pending = self._pool.submit(lambda: [self.learner.update(b) for b in batches])
         try:
             return step()
@@ -180,11 +180,13 @@ class _Updates:
         if self._pool is not None:
             done, self._done = self._done, []
             return done
-        if self.per_slot == 0 or len(self.buffer) < self.batch_size:
+        return [self.learner.update(batch) for batch in self._batches()]
+
+    def _batches(self) -> list[Any]:
+        """This slot's minibatches: ``per_slot`` of them once the buffer holds a batch."""
+        if len(self.buffer) < self.batch_size:
             return []
-        return [
-            self.learner.update(self.buffer.sample(self.batch_size)) for _ in range(self.per_slot)
-        ]
+        return [self.buffer.sample(self.batch_size) for _ in range(self.per_slot)]
 
 
 @dataclass
