@@ -35,7 +35,7 @@ def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]
     assert (scaling["worlds"], scaling["drones_per_world"]) == (3, 1)
     assert scaling["all_core_speedup"] > 0.0 and scaling["stack_steps_per_s"] > 0.0
     printed = capsys.readouterr().out
-    assert "MJCF's motors" in printed and "all cores at 3 x 1" in printed
+    assert "MJCF as written" in printed and "all cores at 3 x 1" in printed
     assert "(--overlap-updates)" in printed
 
 

@@ -198,15 +198,20 @@ def _layout_entries(layouts: dict[str, Any], best: dict[str, float]) -> dict[str
     }
 
 
+def _reset_inside(backend: Any, rng: np.random.Generator) -> None:
+    """Reset every drone at a random position in the middle of the area (hops stay inside)."""
+    side = backend.config.scenario.area_side_m
+    backend.reset(rng.uniform(0.3 * side, 0.7 * side, (backend.n_worlds, backend.n_uavs, 2)))
+
+
 def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
     config = MAUPConfig().with_scenario(n_uavs=n_uavs)
     rng = np.random.default_rng(0)
-    side = config.scenario.area_side_m
     layouts = _layouts(config, n_worlds)
     backend = layouts[""]
     with_motors = _with_motors(backend)
     for candidate in layouts.values():
-        candidate.reset(rng.uniform(0.3 * side, 0.7 * side, (n_worlds, n_uavs, 2)))
+        _reset_inside(candidate, rng)
     per_round = seconds / _ROUNDS
     cores = backend.threads
     best: dict[str, float] = {}
@@ -265,8 +270,9 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
 
 
 def _with_motors(backend: Any) -> Any | None:
-    """The backend's worlds in models that keep the motors (``skip_unused_physics=False``),
-    for ``bare with motors``; None when the backend's models have their motors."""
+    """The backend's worlds in models as the MJCF describes them (``skip_unused_physics=False``:
+    motors, sensors, geoms, sites, cameras), for ``bare with motors``; None when the backend's
+    models have their motors."""
     if backend.swarm.has_motors:
         return None
     # deferred: imports numba
@@ -335,8 +341,7 @@ def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 2) -> dict[str, Any]
     config = MAUPConfig().with_scenario(n_uavs=n_uavs)
     backend = MujocoBackend(config, n_worlds)
     rng = np.random.default_rng(0)
-    side = config.scenario.area_side_m
-    backend.reset(rng.uniform(0.3 * side, 0.7 * side, (n_worlds, n_uavs, 2)))
+    _reset_inside(backend, rng)
     cores = backend.threads
     best = {1: 0.0, cores: 0.0}
     try:
@@ -426,8 +431,8 @@ def print_physics(figures: dict[str, Any]) -> None:
         if "bare_with_motors_steps_per_s" in row:
             print(
                 f"{'':>6} {'':>6} {'':>6} {row['bare_with_motors_steps_per_s']:>12,.0f} "
-                f"{'':>12} {row['ratio_with_motors']:>7.1%}   (bare with the MJCF's motors "
-                "and sensors, full pipeline)"
+                f"{'':>12} {row['ratio_with_motors']:>7.1%}   (bare on the MJCF as written: "
+                "motors, sensors, geoms, sites, cameras; full pipeline)"
             )
         if "bare_one_model_steps_per_s" in row:
             bare, stack = row["bare_one_model_steps_per_s"], row["stack_one_model_steps_per_s"]
