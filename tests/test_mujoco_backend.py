@@ -142,10 +142,14 @@ def test_a_swarm_without_visuals_keeps_its_bodies_joints_and_inertia() -> None:
     flight = without_visuals(swarm)
     full, stripped = swarm.model, flight.model
     drones = swarm.body_ids.ravel()
-    assert np.isin(full.geom_bodyid, drones).sum() == 6 * 11 and full.ncam == 6 * 2
+    one = build_swarm(1, 1, PAPER_POWER)  # what one drone brings
+    geoms_per_drone = int(np.isin(one.model.geom_bodyid, one.body_ids).sum())
+    assert geoms_per_drone > 0 and one.model.nsite > 0 and one.model.ncam > 0
+    assert np.isin(full.geom_bodyid, drones).sum() == 6 * geoms_per_drone
+    assert (full.nsite, full.ncam) == (6 * one.model.nsite, 6 * one.model.ncam)
     assert not np.isin(stripped.geom_bodyid, drones).any()
     assert (stripped.nsite, stripped.ncam) == (0, 0)
-    assert stripped.ngeom == full.ngeom - 6 * 11  # the ground plane stays
+    assert stripped.ngeom == full.ngeom - 6 * geoms_per_drone  # the ground plane stays
     for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "jnt_qposadr"):
         np.testing.assert_array_equal(getattr(stripped, field), getattr(full, field))
     np.testing.assert_array_equal(flight.qvel_index, swarm.qvel_index)
