@@ -512,8 +512,10 @@ def without_visuals(swarm: SwarmModel) -> SwarmModel:
 
     For physics nobody renders: the drones' geoms never collide (``contype = conaffinity =
     0``) and carry no mass (the body inertia is given explicitly), yet ``mj_step`` places
-    every geom, site and camera at every step; with the motors gone that is about a third of
-    its time (``maup-mj bench physics``). Bodies and joints keep their order and indices;
+    every geom, site and camera at every step; with the motors gone that was a third of its
+    time (bare ``mj_step``, 8 drones per model, one thread: 1.29M drone-steps/s with them,
+    1.98M without, measured once on the development machine). Bodies and joints keep their
+    order and indices;
     the site and camera ids become -1 and :attr:`SwarmModel.camera_fovy_deg` keeps the
     cameras' field of view. The trajectory is bit-identical (tests/test_mujoco_backend.py).
 
