@@ -253,7 +253,10 @@ def load_bench_test(path: str | Path | None = None) -> dict[str, Any]:
 
 
 # --- Kernels -----------------------------------------------------------------------------------
-_jit = numba.njit(cache=True, nogil=True)
+# error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising, so
+# the fused slot loop that calls these kernels checks no exception status after each call (the
+# parameters are validated positive, so no division here is by zero).
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
@@ -337,6 +340,7 @@ def motor_step_at_voltage(
     # I(omega) is continuous, non-increasing and affine on each of five pieces, so the root is
     # the one piece solution whose residual vanishes; take the smallest residual.
     best_omega = omega_radps
+    best_current = 0.0
     best_residual = math.inf
     for piece in range(5):
         if piece == 0:  # unsaturated speed law
@@ -355,11 +359,15 @@ def motor_step_at_voltage(
         if residual < best_residual:
             best_residual = residual
             best_omega = candidate
+            best_current = current
         if residual <= 1e-12 * (1.0 + abs(candidate)):
             break  # this piece solves the step (the unsaturated one, usually the first)
 
     new_omega = max(best_omega, 0.0)  # the ESC drives one direction; the rotor stops at zero
-    current = _phase_current(new_omega, command, bus_voltage_v, params)
+    if new_omega == best_omega:
+        current = best_current  # I(best_omega), computed in the loop
+    else:
+        current = _phase_current(new_omega, command, bus_voltage_v, params)
     terminal_voltage = kt * new_omega + resistance * current
     duty = min(max(terminal_voltage / bus_voltage_v, 0.0), 1.0)
     power = _bus_power(terminal_voltage, current, params)
