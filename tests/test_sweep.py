@@ -11,6 +11,7 @@ import argparse
 import csv
 import importlib.util
 import json
+import os
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -200,6 +201,20 @@ def test_a_train_trial_reserves_its_physics_threads_and_caps_the_default() -> No
     assert make_trial("train", {"backend": "mujoco", "threads": 2}).num_cpus == 2
     # Trials side by side: each one's default physics threads are capped to its cores.
     assert thread_environment(1)[PHYSICS_THREADS_VARIABLE] == "1"
+
+
+def test_a_trial_caps_its_physics_threads_over_what_its_process_inherited(monkeypatch) -> None:
+    """A local trial's process forks from a fork server holding the first trial's caps."""
+    from maup_mj.distributed.trial import THREAD_VARIABLES
+    from maup_mj.mujoco_arguments import PHYSICS_THREADS_VARIABLE, default_threads
+
+    for name in THREAD_VARIABLES:
+        monkeypatch.setenv(name, "7")  # left over from an earlier, wider trial
+    trial = make_trial("eval", {"policy": "random", "seed": 4, **SMALL_EVAL})
+    assert trial.num_cpus == 1
+    assert execute_trial(trial).status == "ok"
+    assert os.environ[PHYSICS_THREADS_VARIABLE] == "1"
+    assert default_threads() == 1
 
 
 def test_trial_key_depends_only_on_non_default_options() -> None:

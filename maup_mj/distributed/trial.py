@@ -186,7 +186,9 @@ def execute_trial(trial: Trial) -> TrialOutcome:
     carrying the traceback; the files written so far are shipped back either way.
     """
     for name, value in thread_environment(trial.num_cpus).items():
-        os.environ.setdefault(name, value)  # read by torch when a runner first imports it
+        # Set, not defaulted: a local trial's process is forked from a fork server that kept
+        # the first trial's values, and the physics cap is read when a backend is built.
+        os.environ[name] = value
     _limit_torch_threads(trial.num_cpus)
     started = time.perf_counter()
     usage_before = resource.getrusage(resource.RUSAGE_SELF)
