@@ -11,14 +11,22 @@ seed as a reference.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 from typing import Any
 
 from maup_mj.atomic import ensure_folder, write_json, write_text
 from maup_mj.cli_common import seed_argument
+from maup_mj.controllers.governor import DEFAULT_GENTLE_DISTANCE_M
 from maup_mj.evaluation import evaluate
-from maup_mj.params import POWER_SET_NAMES, MAUPConfig, ScenarioParams, power_params
+from maup_mj.params import (
+    MAX_ACCEL_MPS2,
+    POWER_SET_NAMES,
+    MAUPConfig,
+    ScenarioParams,
+    power_params,
+)
 from maup_mj.physics_bound import physics_bound_j
 from maup_mj.registry import SHIPPED_POLICIES, load_policy, shipped_checkpoint
 
@@ -213,6 +221,7 @@ def _report(
         "seed": video["seed"],
         "rows": rows,
         "energy_terms_j": video["energy_terms_j"],
+        "mean_distance_m": video["mean_distance_m"],
         "vehicles_seen_mean": video["vehicles_seen_mean"],
         "road_coverage_mean": video["road_coverage_mean"],
         "video": video["video"],
@@ -260,6 +269,7 @@ def _markdown(report: dict[str, Any]) -> str:
     for key, value in report["energy_terms_j"].items():
         if value != 0.0:  # the bemt rotor has no momentum-theory induced / profile split
             lines.append(f"- {key}: {value / 1e3:.2f} kJ")
+    lines += _flight_split_note(report)
     seen = ", ".join(f"{v:.2f}" for v in report["vehicles_seen_mean"])
     lines += [
         "",
@@ -274,3 +284,25 @@ def _markdown(report: dict[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _flight_split_note(report: dict[str, Any]) -> list[str]:
+    """What the flight / hover terms mean, and why short hops book hover-like energy as flight."""
+    terms = report["energy_terms_j"]
+    if "energy_flight_j" not in terms:
+        return []
+    distance = report["mean_distance_m"]
+    lines = [
+        "",
+        "Flight is the energy spent while a UAV's reference is still travelling to the slot's "
+        "waypoint, hover the rest of the slot. The policy commanded "
+        f"{distance:.2f} m per UAV-slot on average.",
+    ]
+    if distance < DEFAULT_GENTLE_DISTANCE_M:
+        hop_s = 2.0 * math.sqrt(DEFAULT_GENTLE_DISTANCE_M / MAX_ACCEL_MPS2)
+        lines[-1] += (
+            f" A hop from rest shorter than {DEFAULT_GENTLE_DISTANCE_M:g} m takes "
+            f"{hop_s:.1f} s whatever its length (the reference planner's gentle start, README "
+            "limitations), so short hops book energy at near-hover power as flight."
+        )
+    return lines

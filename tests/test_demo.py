@@ -40,3 +40,6 @@ def test_demo_writes_video_and_energy_report(gl_backend: str, tmp_path: Path) ->
     assert oracle["ratio_to_physics_bound"] == pytest.approx(1.0, abs=2e-3)
     markdown = (out / "energy_report.md").read_text()
     assert "physics bound" in markdown and "tiny-maup" in markdown
+    # The flight / hover split is explained with the distances the policy commanded.
+    assert 0.0 <= report["mean_distance_m"] <= 40.0
+    assert f"{report['mean_distance_m']:.2f} m per UAV-slot" in markdown

@@ -123,10 +123,13 @@ def test_render_episode_writes_video_frames_and_summary(gl_backend: str, tmp_pat
             imageio.imread(tmp_path / "png" / name), imageio.imread(tmp_path / "png_again" / name)
         )
     assert again["energy_per_uav_j"] == summary["energy_per_uav_j"]
-    np.testing.assert_allclose(summary["energy_per_uav_j"], _energy_without_video(config, 3))
+    energy_j, mean_distance_m = _episode_without_video(config, 3)
+    np.testing.assert_allclose(summary["energy_per_uav_j"], energy_j)
+    assert summary["mean_distance_m"] == pytest.approx(mean_distance_m) and mean_distance_m > 0
 
 
-def _energy_without_video(config: MAUPConfig, seed: int) -> np.ndarray:
+def _episode_without_video(config: MAUPConfig, seed: int) -> tuple[np.ndarray, float]:
+    """Per-UAV energy [J] and mean commanded distance per UAV-slot [m] of an unfilmed episode."""
     from maup_mj.registry import load_policy
     from maup_mj.task import BatchedMAUPEnv
 
@@ -135,11 +138,14 @@ def _energy_without_video(config: MAUPConfig, seed: int) -> np.ndarray:
     observations, _ = env.reset(seed=seed)
     policy.reset(seed)
     energy = np.zeros(config.scenario.n_uavs)
+    distances: list[float] = []
     while not env.done:
         observations, *_, info = env.step(policy(observations, env))
-        energy += np.where(info["was_active"][0], info["energy_j"][0], 0.0)
+        active = info["was_active"][0]
+        energy += np.where(active, info["energy_j"][0], 0.0)
+        distances += list(info["distance_m"][0][active])
     env.close()
-    return energy
+    return energy, float(np.mean(distances))
 
 
 def _render_args(tmp_path: Path, *extra: str):

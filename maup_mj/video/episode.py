@@ -102,6 +102,10 @@ class _EpisodeRecorder:
         """Eq. 5 energy of the distances commanded in the completed slots [J]."""
         self.energy_terms_j: dict[str, np.ndarray] = {}
         """Per-UAV totals of every ``energy_*_j`` term of the step info [J]."""
+        self.distance_m = np.zeros(m)
+        """Distances commanded in the completed slots, summed per UAV [m]."""
+        self.active_slots = np.zeros(m)
+        """Completed slots each UAV was active in [-]."""
 
     def end_slot(self, info: dict[str, np.ndarray]) -> None:
         """Take the exact slot energy from the step info."""
@@ -112,6 +116,8 @@ class _EpisodeRecorder:
             info["distance_m"][0], scenario.speed_mps, scenario.slot_s, self.env.config.power
         )
         self.kinematic_energy_j += np.where(was_active, flight + hover, 0.0)
+        self.distance_m += np.where(was_active, info["distance_m"][0], 0.0)
+        self.active_slots += was_active
         for key, value in info.items():
             if key.startswith("energy_") and key.endswith("_j") and key != "energy_j":
                 total = self.energy_terms_j.setdefault(key, np.zeros_like(self.slot_energy_j))
@@ -369,6 +375,7 @@ def _summary(
         "kinematic_energy_j": float(recorder.kinematic_energy_j.sum()),
         "kinematic_energy_per_uav_j": [float(e) for e in recorder.kinematic_energy_j],
         "energy_terms_j": {k: float(v.sum()) for k, v in sorted(recorder.energy_terms_j.items())},
+        "mean_distance_m": float(recorder.distance_m.sum() / max(recorder.active_slots.sum(), 1)),
         "bound_j": float(bound_j),
         "ratio": float(energy_j.sum() / bound_j),
         "vehicles_seen_mean": [float(v) for v in vehicles.mean(axis=0)] if vehicles.size else [],
