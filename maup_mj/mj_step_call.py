@@ -13,7 +13,7 @@ import glob
 import os
 
 from llvmlite import ir as llvm_ir
-from numba import njit, types
+from numba import cfunc, njit, types
 from numba.extending import intrinsic
 
 
@@ -68,3 +68,23 @@ def mj_step_address() -> int:
 def call_mj_step(function_address: int, model_address: int, data_address: int) -> None:
     """One ``mj_step`` through its C address (for tests of :func:`mj_step_address`)."""
     call_mj_step_intrinsic(function_address, model_address, data_address)
+
+
+def no_op_step_address() -> int:
+    """Address of a C function with ``mj_step``'s signature that does nothing.
+
+    Benchmarks pass it instead of :func:`mj_step_address` to time the slot loop without
+    MuJoCo (the state then stays where it is); nothing else may, since no physics happens.
+    """
+    return int(_no_op_step().address)
+
+
+@functools.cache
+def _no_op_step() -> object:
+    """The compiled no-op (cached: the object owns the machine code its address points to)."""
+
+    @cfunc(types.void(types.voidptr, types.voidptr), nogil=True)
+    def no_op(model: object, data: object) -> None:
+        pass
+
+    return no_op

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from maup_mj.bench.command import BENCHMARKS, TARGET_OPTIONS
@@ -17,6 +18,7 @@ from maup_mj.bench.distributed import available_executors, bench_distributed, pr
 from maup_mj.bench.kinematic import bench_kinematic, print_kinematic
 from maup_mj.bench.physics import bench_physics, print_physics
 from maup_mj.cli import main
+from maup_mj.params import MAUPConfig
 
 
 def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]) -> None:
@@ -24,7 +26,8 @@ def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]
     print_physics(figures)
     (row,) = figures["configs"]
     for key in ("bare_steps_per_s", "stack_steps_per_s", "bare_flight_options_steps_per_s",
-                "single_thread_stack_steps_per_s", "ratio", "ratio_flight_options",
+                "single_thread_stack_steps_per_s", "single_thread_loop_steps_per_s",
+                "ratio", "ratio_flight_options",
                 "bare_with_motors_steps_per_s", "ratio_with_motors"):  # fmt: skip
         assert math.isfinite(row[key]) and row[key] > 0.0, key
     assert row["threads"] >= 1 and row["flight_disable_flags"] > 0
@@ -36,7 +39,28 @@ def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]
     assert scaling["all_core_speedup"] > 0.0 and scaling["stack_steps_per_s"] > 0.0
     printed = capsys.readouterr().out
     assert "MJCF as written" in printed and "all cores at 3 x 1" in printed
-    assert "(--overlap-updates)" in printed
+    assert "(--overlap-updates)" in printed and "mj_step a no-op" in printed
+
+
+def test_the_loop_alone_holds_the_drones_still_and_mujoco_is_given_back() -> None:
+    from maup_mj.bench.physics import _loop_rate, _reset_inside
+    from maup_mj.mj_step_call import mj_step_address, no_op_step_address
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    backend = MujocoBackend(MAUPConfig().with_scenario(n_uavs=2), 1)
+    rng = np.random.default_rng(0)
+    _reset_inside(backend, rng)
+    start = backend.positions_m().copy()
+    backend._mj_step_address = no_op_step_address()
+    backend.fly_slot(start[..., :2] + 5.0, np.ones((1, 2), dtype=bool))
+    np.testing.assert_array_equal(backend.positions_m(), start)  # no physics happened
+    assert backend.electrical_power_w().min() > 0.0  # but the rotors and motors ran
+    backend._mj_step_address = mj_step_address()
+    assert _loop_rate(backend, rng, 0.05) > 0.0
+    assert backend._mj_step_address == mj_step_address()
+    start = backend.positions_m().copy()
+    backend.fly_slot(start[..., :2] + 5.0, np.ones((1, 2), dtype=bool))
+    assert np.linalg.norm(backend.positions_m() - start, axis=-1).min() > 4.0
 
 
 def test_kinematic_target_measures_every_figure(capsys: pytest.CaptureFixture[str]) -> None:

@@ -25,6 +25,10 @@ run and on the same models:
   on the full pipeline; ``ratio_flight_options`` compares like with like;
 * ``stack``: :meth:`maup_mj.mujoco_backend.MujocoBackend.fly_slot` (reference, cascaded PID,
   drag, MuJoCo, rotor power model, energy bookkeeping) flying random hops of up to d_max;
+* ``loop`` (one thread): ``stack`` with ``mj_step`` replaced by a C function that does
+  nothing (:func:`maup_mj.mj_step_call.no_op_step_address`): the cost of our compiled loop
+  alone, the drones held where they are (the governor and the controllers still run, the
+  rotors and motors still converge), so ``1 / stack - 1 / loop`` is what MuJoCo adds;
 * ``bare state``: ``mj_step`` alone again, but from the state the stack left (commands and
   drag held, state restored before every call). MuJoCo itself is cheaper at the exact
   equilibrium (``mju_mulMatTVec`` skips the exact zeros of hover in the rotor wrenches and
@@ -173,6 +177,26 @@ def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple
             return rate, slots * scenario.slot_s / elapsed
 
 
+def _loop_rate(backend: Any, rng: np.random.Generator, seconds: float) -> float:
+    """Drone-steps/s of :func:`_stack_rate` with ``mj_step`` replaced by a no-op: the slot
+    loop alone (governor, cascade, rotor and motor, bookkeeping), the drones held still.
+
+    Sets the backend's private step address for the measurement, then resets the drones
+    (the frozen flight has wound up the controllers' integrators).
+    """
+    # deferred: imports numba
+    from maup_mj.mj_step_call import no_op_step_address
+
+    real = backend._mj_step_address
+    backend._mj_step_address = no_op_step_address()
+    try:
+        rate, _ = _stack_rate(backend, rng, seconds)
+    finally:
+        backend._mj_step_address = real
+        _reset_inside(backend, rng)
+    return rate
+
+
 def _layouts(config: MAUPConfig, n_worlds: int) -> dict[str, Any]:
     """The default backend ("") and, when it has several models (chunks of worlds, or one
     world split over the threads), the same worlds in one model ("_one_model")."""
@@ -222,6 +246,7 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
         stack, _ = _stack_rate(backend, rng, per_round)
         best["single_bare"] = max(best.get("single_bare", 0.0), bare)
         best["single_stack"] = max(best.get("single_stack", 0.0), stack)
+        best["single_loop"] = max(best.get("single_loop", 0.0), _loop_rate(backend, rng, per_round))
     backend.threads = cores
     # Rounds alternate between the figures so that a burst of load elsewhere on the machine
     # hits all of them; each figure keeps its best round.
@@ -260,6 +285,7 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
         "threads": cores,
         "single_thread_bare_steps_per_s": best["single_bare"],
         "single_thread_stack_steps_per_s": best["single_stack"],
+        "single_thread_loop_steps_per_s": best["single_loop"],
         "controller_us_per_call": _controller_us(backend, per_round),
     }
     if with_motors is not None:
@@ -427,6 +453,13 @@ def print_physics(figures: dict[str, Any]) -> None:
             f"{'':>6} {'':>6} {'':>6} {row['single_thread_bare_steps_per_s']:>12,.0f} "
             f"{row['single_thread_stack_steps_per_s']:>12,.0f}   (one thread; above: "
             f"{row['threads']} threads)"
+        )
+        loop_us = 1e6 / row["single_thread_loop_steps_per_s"]
+        stack_us = 1e6 / row["single_thread_stack_steps_per_s"]
+        print(
+            f"{'':>6} {'':>6} {'':>6} {'':>12} {row['single_thread_loop_steps_per_s']:>12,.0f}"
+            f"   (one thread, mj_step a no-op: the loop alone, {loop_us:.3f} us per drone-step "
+            f"of the stack's {stack_us:.3f})"
         )
         if "bare_with_motors_steps_per_s" in row:
             print(
