@@ -546,8 +546,7 @@ class TableGrid(NamedTuple):
     hover_ct: float
 
 
-# Inlined into the fused slot loop at numba IR level; error_model="numpy" (a division by zero
-# gives inf/nan, as in NumPy) spares the caller an exception check after every call.
+# Inlined into the slot loop; error_model="numpy" spares it an exception check per call.
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def rotor_loads_from_table(
     ct_table: np.ndarray,
