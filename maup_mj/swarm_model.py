@@ -476,8 +476,9 @@ def without_motors(swarm: SwarmModel) -> SwarmModel:
     For a rotor model that computes its forces itself and writes them to ``qfrc_applied``
     (the bemt rotor). Disabling actuation is not enough: MuJoCo computes the moment arm of
     every site transmission at every step all the same, O(actuators x dofs) per step, and with
-    8 drones per model that is more than half of ``mj_step``'s time (``maup-mj bench physics``
-    prints bare ``mj_step`` with and without the motors). Bodies, joints, geoms, sites and
+    8 drones per model that is more than half of ``mj_step``'s time (bare ``mj_step`` at 1 x 8,
+    all cores: 0.51M drone-steps/s with the motors, 1.29M without, measured once on a
+    development machine). Bodies, joints, geoms, sites and
     cameras are kept in the same order, so every body, joint, site and camera index of
     ``swarm`` stays valid, and so does :attr:`SwarmModel.vehicle` (read from the model with
     motors). The motor and sensor indices become -1. The trajectory is bit-identical

@@ -114,7 +114,7 @@ def test_a_swarm_without_motors_keeps_every_other_element_and_index() -> None:
     bare = without_motors(swarm)
     full, stripped = swarm.model, bare.model
     assert (stripped.nu, stripped.na, stripped.nsensor) == (0, 0, 0)
-    assert full.nu == 24 and full.nsensor > 0
+    assert full.nu == swarm.n_drones * swarm.vehicle.n_rotors and full.nsensor > 0
     for obj, count in (
         (mujoco.mjtObj.mjOBJ_BODY, "nbody"),
         (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),

@@ -229,11 +229,23 @@ def _reset_inside(backend: Any, rng: np.random.Generator) -> None:
 
 
 def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
+    """Every figure of one (worlds, drones per world) configuration; the backends are closed
+    afterwards (their worker threads stopped)."""
     config = MAUPConfig().with_scenario(n_uavs=n_uavs)
-    rng = np.random.default_rng(0)
     layouts = _layouts(config, n_worlds)
+    with_motors = _with_motors(layouts[""])
+    try:
+        return _measure_layouts(layouts, with_motors, n_worlds, n_uavs, seconds)
+    finally:
+        for backend in (*layouts.values(), *([with_motors] if with_motors else [])):
+            backend.close()
+
+
+def _measure_layouts(
+    layouts: dict[str, Any], with_motors: Any | None, n_worlds: int, n_uavs: int, seconds: float
+) -> dict[str, Any]:
+    rng = np.random.default_rng(0)
     backend = layouts[""]
-    with_motors = _with_motors(backend)
     for candidate in layouts.values():
         _reset_inside(candidate, rng)
     per_round = seconds / _ROUNDS
