@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from maup_mj.numba_cache import drop_stale_cache
+from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
 
 from . import cascade_data, governor
 from .cascade_data import CascadeDiagnostics, CascadeMemory, CascadeParams, ReferenceSample
@@ -44,8 +44,7 @@ from .governor import GovernorState, governor_step
 # The kernels call the governor's numba functions and take cascade_data's tuples.
 drop_stale_cache(__file__, [governor.__file__, cascade_data.__file__])
 
-# error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+_jit = njit(**KERNEL_OPTIONS)
 
 
 # --- Small vector helpers (3-tuples of float64) ----------------------------------------------

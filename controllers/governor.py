@@ -49,9 +49,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from maup_mj.numba_cache import KERNEL_OPTIONS
 from maup_mj.params import DEFAULT_WAYPOINT_MODE, WAYPOINT_MODES
 
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+_jit = njit(**KERNEL_OPTIONS)
 
 DEFAULT_ACCELERATION_LEAD_S = 0.15
 """Default acceleration preview [s]: about the lag from commanded to achieved acceleration of

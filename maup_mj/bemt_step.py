@@ -21,9 +21,9 @@ from maup_mj.controllers.cascade import rotate_transposed as _rotate_transposed
 from maup_mj.fused_state import N_ROTORS as _N_ROTORS
 from maup_mj.fused_state import BemtRotors, DroneIndex, MjArrays, PeriodState, SlotTotals
 from maup_mj.motor import motor_step
+from maup_mj.numba_cache import KERNEL_OPTIONS
 
-# error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
-_jit_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
+_jit_inline = njit(**KERNEL_OPTIONS, inline="always")
 
 
 @_jit_inline
@@ -88,8 +88,8 @@ def bemt_physics_step(
     ESC and the outer loops absorb the rest). ``read_state`` re-reads qpos and qvel (False
     right after a control period start, which has just read them).
     """
-    # Every array is taken out of its named tuple once, here: an array read from a tuple
-    # inside the loops costs a reference count increment and decrement per access.
+    # Every array is taken out of its named tuple once, here, so that the loops below only
+    # index arrays (no reference counting either way: numba_cache.KERNEL_OPTIONS).
     qpos, qvel, _, qfrc, _ = mj_arrays
     tables, grid, motor = rotor.tables, rotor.grid, rotor.motor
     ct_table, cq_table, ch_table = tables

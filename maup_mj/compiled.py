@@ -73,7 +73,7 @@ from maup_mj.fused_state import (
     SlotTotals,
 )
 from maup_mj.mj_step_call import call_mj_step_intrinsic
-from maup_mj.numba_cache import drop_stale_cache
+from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
 from maup_mj.rotor_power import rotor_power_kernel
 
 # The fused loop calls or inlines numba functions of these modules (see maup_mj.numba_cache).
@@ -81,10 +81,9 @@ _CALLED_MODULES = (governor, cascade, cascade_data, bemt, bemt_step, motor, roto
 _USED_MODULES = (fused_state, mj_step_call, induced_velocity, propeller)
 drop_stale_cache(__file__, [module.__file__ for module in (*_CALLED_MODULES, *_USED_MODULES)])
 
-# error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising.
-_jit = njit(cache=True, nogil=True, error_model="numpy")
+_jit = njit(**KERNEL_OPTIONS)
 # Helpers of the fused slot loop, inlined into it at the numba IR level.
-_jit_inline = njit(cache=True, nogil=True, error_model="numpy", inline="always")
+_jit_inline = njit(**KERNEL_OPTIONS, inline="always")
 
 
 # --- Fused slot loop: MuJoCo stepped from compiled code ---------------------------------------
@@ -108,7 +107,7 @@ _rotor_power_inlined = _jit_inline(rotor_power_kernel.py_func)
 @_jit_inline
 def _read_state(index: DroneIndex, qpos: np.ndarray, qvel: np.ndarray, held: PeriodState) -> int:
     """Copy every drone's qpos and qvel rows into ``held``; the first non-finite row or -1."""
-    # Arrays are taken out of the named tuples once (see _bemt_physics_step).
+    # Arrays are taken out of the named tuples once (see bemt_step.bemt_physics_step).
     index_qpos, index_qvel = index.qpos, index.qvel
     held_qpos, held_qvel = held.qpos, held.qvel
     first_bad = -1
@@ -190,7 +189,7 @@ def _start_control_period(  # noqa: C901
         return SLOT_NON_FINITE
     if step > 0:
         _add_drag_work(held, totals)
-    # Arrays are taken out of the named tuples once (see _bemt_physics_step).
+    # Arrays are taken out of the named tuples once (see bemt_step.bemt_physics_step).
     held_qpos, held_qvel, previous_m = held.qpos, held.qvel, held.previous_m
     n = held_qpos.shape[0]
     for i in range(n):
@@ -326,7 +325,7 @@ def _sample_power(
 def _check_indices(index: np.ndarray, rows: int, size: int) -> None:
     if index.shape[0] != rows:
         raise ValueError("every DroneIndex field must have one row per drone")
-    for value in index.ravel():
+    for value in index.flat:
         if value < 0 or value >= size:
             raise ValueError("a DroneIndex field holds an index outside its MjData array")
 

@@ -37,6 +37,8 @@ from typing import Any, NamedTuple
 
 import numba
 
+from maup_mj.numba_cache import KERNEL_OPTIONS
+
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_MOTOR_FILE = DATA_DIR / "motor_tmotor_mn4014_kv400.json"
 """T-Motor MN4014 KV400 on 6S, each constant with its source."""
@@ -253,10 +255,9 @@ def load_bench_test(path: str | Path | None = None) -> dict[str, Any]:
 
 
 # --- Kernels -----------------------------------------------------------------------------------
-# error_model="numpy": a float division by zero gives inf/nan as in NumPy instead of raising, so
-# the fused slot loop that calls these kernels checks no exception status after each call (the
-# parameters are validated positive, so no division here is by zero).
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+# The parameters are validated positive, so no division here is by zero (KERNEL_OPTIONS'
+# error_model="numpy" lets the fused loop skip the exception check after each call).
+_jit = numba.njit(**KERNEL_OPTIONS)
 
 
 @_jit

@@ -1,4 +1,6 @@
-"""Keep numba's on-disk cache of a kernel module in step with the modules its kernels call.
+"""How the hot path's numba kernels are compiled, and their on-disk cache kept in step.
+
+:data:`KERNEL_OPTIONS` are the options of every kernel the slot loop runs.
 
 numba keys a cached kernel on its own source file only. A kernel that calls (or inlines) a
 numba function of another module embeds that function's compiled code, so after an edit (or
@@ -13,6 +15,27 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
+
+KERNEL_OPTIONS: dict[str, Any] = {
+    "cache": True,
+    "nogil": True,
+    "error_model": "numpy",
+    "_nrt": False,
+}
+"""numba options of the slot loop's kernels: ``njit(**KERNEL_OPTIONS)``.
+
+* ``cache``: compiled once per machine, then loaded from disk (see :func:`drop_stale_cache`);
+* ``nogil``: worker threads step the physics chunks in parallel;
+* ``error_model="numpy"``: a float division by zero gives inf/nan as in NumPy instead of
+  raising, so the callers check no exception status after each call;
+* ``_nrt=False``: without numba's runtime, no reference counting. These kernels allocate
+  nothing (numba refuses to compile an allocation without its runtime) and every array they
+  touch belongs to their caller for the whole call, so the atomic increment and decrement
+  numba would otherwise emit for every array taken out of a tuple, bound to a name or passed
+  to a call buy nothing. They took 28 % of the loop's time with one drone per model and 18 %
+  with eight (perf, the loop alone, ``mj_step`` a no-op); docs/scaling.md has the figures.
+"""
 
 
 def drop_stale_cache(module_file: str, dependency_files: Iterable[str]) -> None:

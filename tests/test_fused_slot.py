@@ -254,6 +254,19 @@ def test_kernel_rejects_an_index_outside_mjdata() -> None:
     assert backend.time_s == 0.0  # nothing was stepped
 
 
+def test_the_slot_loop_kernels_are_compiled_without_reference_counting() -> None:
+    """The loop and the kernels it calls keep ``_nrt=False`` (numba_cache.KERNEL_OPTIONS)."""
+    from maup_mj.controllers import cascade, governor
+
+    from maup_mj import motor
+    from maup_mj.numba_cache import KERNEL_OPTIONS
+
+    assert KERNEL_OPTIONS["_nrt"] is False
+    called = (cascade.cascade_step, governor.governor_step, motor.motor_step)
+    for kernel in (kernels.fused_slot_kernel, *called):
+        assert kernel.targetoptions["_nrt"] is False, kernel.py_func.__name__
+
+
 def test_mj_step_address_is_the_bindings_mj_step() -> None:
     """Stepping through the address equals mujoco.mj_step bit for bit (MjData state)."""
     import mujoco
