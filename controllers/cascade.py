@@ -35,6 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
+from maup_mj import numba_cache
 from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
 
 from . import cascade_data, governor
@@ -42,7 +43,7 @@ from .cascade_data import CascadeDiagnostics, CascadeMemory, CascadeParams, Refe
 from .governor import GovernorState, governor_step
 
 # The kernels call the governor's numba functions and take cascade_data's tuples.
-drop_stale_cache(__file__, [governor.__file__, cascade_data.__file__])
+drop_stale_cache(__file__, [governor.__file__, cascade_data.__file__, numba_cache.__file__])
 
 _jit = njit(**KERNEL_OPTIONS)
 

@@ -49,9 +49,11 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from maup_mj.numba_cache import KERNEL_OPTIONS
+from maup_mj import numba_cache
+from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
 from maup_mj.params import DEFAULT_WAYPOINT_MODE, WAYPOINT_MODES
 
+drop_stale_cache(__file__, [numba_cache.__file__])
 _jit = njit(**KERNEL_OPTIONS)
 
 DEFAULT_ACCELERATION_LEAD_S = 0.15

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from maup_mj import numba_cache
 from maup_mj.bemt import TableGrid, rotor_loads_from_table
 from maup_mj.controllers.cascade import cross as _cross
 from maup_mj.controllers.cascade import quaternion_rows as _quaternion_to_rows
@@ -21,8 +22,9 @@ from maup_mj.controllers.cascade import rotate_transposed as _rotate_transposed
 from maup_mj.fused_state import N_ROTORS as _N_ROTORS
 from maup_mj.fused_state import BemtRotors, DroneIndex, MjArrays, PeriodState, SlotTotals
 from maup_mj.motor import motor_step
-from maup_mj.numba_cache import KERNEL_OPTIONS
+from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
 
+drop_stale_cache(__file__, [numba_cache.__file__])
 _jit_inline = njit(**KERNEL_OPTIONS, inline="always")
 
 

@@ -44,6 +44,7 @@ from maup_mj import (
     induced_velocity,
     mj_step_call,
     motor,
+    numba_cache,
     propeller,
     rotor_power,
 )
@@ -78,7 +79,7 @@ from maup_mj.rotor_power import rotor_power_kernel
 
 # The fused loop calls or inlines numba functions of these modules (see maup_mj.numba_cache).
 _CALLED_MODULES = (governor, cascade, cascade_data, bemt, bemt_step, motor, rotor_power)
-_USED_MODULES = (fused_state, mj_step_call, induced_velocity, propeller)
+_USED_MODULES = (fused_state, mj_step_call, induced_velocity, propeller, numba_cache)
 drop_stale_cache(__file__, [module.__file__ for module in (*_CALLED_MODULES, *_USED_MODULES)])
 
 _jit = njit(**KERNEL_OPTIONS)

@@ -35,6 +35,9 @@ KERNEL_OPTIONS: dict[str, Any] = {
   numba would otherwise emit for every array taken out of a tuple, bound to a name or passed
   to a call buy nothing. They took 28 % of the loop's time with one drone per model and 18 %
   with eight (perf, the loop alone, ``mj_step`` a no-op); docs/scaling.md has the figures.
+
+numba keys its cache on a kernel's source, not on its options, so every module that compiles
+with these lists this module among its cache dependencies (:func:`drop_stale_cache`).
 """
 
 
