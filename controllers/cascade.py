@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from maup_mj import numba_cache
-from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
+from maup_mj.numba_cache import INLINED_OPTIONS, KERNEL_OPTIONS, drop_stale_cache
 
 from . import cascade_data, governor
 from .cascade_data import CascadeDiagnostics, CascadeMemory, CascadeParams, ReferenceSample
@@ -45,35 +45,38 @@ from .governor import GovernorState, governor_step
 # The kernels call the governor's numba functions and take cascade_data's tuples.
 drop_stale_cache(__file__, [governor.__file__, cascade_data.__file__, numba_cache.__file__])
 
+# Loop kernels (called from Python or once per slot loop call) and the per-drone functions
+# they inline (see numba_cache.INLINED_OPTIONS).
 _jit = njit(**KERNEL_OPTIONS)
+_jit_inline = njit(**INLINED_OPTIONS)
 
 
 # --- Small vector helpers (3-tuples of float64) ----------------------------------------------
-@_jit
+@_jit_inline
 def dot(a: tuple, b: tuple) -> float:
     """a . b of two 3-tuples."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@_jit
+@_jit_inline
 def cross(a: tuple, b: tuple) -> tuple:
     """a x b of two 3-tuples."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@_jit
+@_jit_inline
 def norm(a: tuple) -> float:
     """|a| of a 3-tuple."""
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
-@_jit
+@_jit_inline
 def clip(x: float, low: float, high: float) -> float:
     """max(min(x, high), low): the order of np.minimum then np.maximum."""
     return max(min(x, high), low)
 
 
-@_jit
+@_jit_inline
 def quaternion_rows(qw: float, qx: float, qy: float, qz: float) -> tuple:
     """Rotation matrix (body to world) of a (w, x, y, z) quaternion as three row 3-tuples.
 
@@ -90,13 +93,13 @@ def quaternion_rows(qw: float, qx: float, qy: float, qz: float) -> tuple:
     return row0, row1, row2
 
 
-@_jit
+@_jit_inline
 def rotate(rows: tuple, v: tuple) -> tuple:
     """R v (body to world) for R given by :func:`quaternion_rows`."""
     return (dot(rows[0], v), dot(rows[1], v), dot(rows[2], v))
 
 
-@_jit
+@_jit_inline
 def rotate_transposed(rows: tuple, v: tuple) -> tuple:
     """R^T v (world to body) for R given by :func:`quaternion_rows`."""
     r0, r1, r2 = rows
@@ -107,19 +110,19 @@ def rotate_transposed(rows: tuple, v: tuple) -> tuple:
     )
 
 
-@_jit
+@_jit_inline
 def not_shape(a: np.ndarray, rows: int, columns: int) -> bool:
     """True unless the 2-D array ``a`` has shape (rows, columns)."""
     return a.shape[0] != rows or a.shape[1] != columns
 
 
-@_jit
+@_jit_inline
 def _row3(a: np.ndarray, i: int) -> tuple:
     return (a[i, 0], a[i, 1], a[i, 2])
 
 
 # --- Cascade ---------------------------------------------------------------------------------
-@_jit
+@_jit_inline
 def velocity_command(
     params: CascadeParams,
     position: tuple,
@@ -138,7 +141,7 @@ def velocity_command(
     return (vx * scale, vy * scale, clip(vz, -max_z, max_z))
 
 
-@_jit
+@_jit_inline
 def acceleration_command(
     params: CascadeParams,
     integral: np.ndarray,
@@ -182,7 +185,7 @@ def acceleration_command(
     return (ax, ay, az)
 
 
-@_jit
+@_jit_inline
 def attitude_rate_command(
     params: CascadeParams, rows: tuple, z_des: tuple, yaw_ref: float
 ) -> tuple:
@@ -216,7 +219,7 @@ def attitude_rate_command(
     )
 
 
-@_jit
+@_jit_inline
 def mix(params: CascadeParams, collective: float, torques: tuple, out: np.ndarray, i: int) -> bool:
     """X mixer with saturation priority roll/pitch > collective > yaw.
 
@@ -272,7 +275,7 @@ def mix(params: CascadeParams, collective: float, torques: tuple, out: np.ndarra
     return saturated
 
 
-@_jit
+@_jit_inline
 def _rate_pid_axis(
     params: CascadeParams,
     k: int,
@@ -287,9 +290,8 @@ def _rate_pid_axis(
     return params.kp_rate[k] * rate_err + integral - params.kd_rate_per_dt[k] * omega_dot
 
 
-# A numba kernel of the hot path (per drone, per control period): the whole cascade in one
-# compiled unit.
-@_jit
+# The hot path's cascade (per drone, per control period), inlined into the loop kernels.
+@_jit_inline
 def cascade_step(
     params: CascadeParams,
     memory: CascadeMemory,
@@ -377,7 +379,7 @@ def cascade_step(
         rate_out[i, k] = rate_cmd[k]
 
 
-@_jit
+@_jit_inline
 def state_row(
     position: np.ndarray, velocity: np.ndarray, quat: np.ndarray, omega: np.ndarray, i: int
 ) -> tuple:
@@ -487,7 +489,7 @@ def cascade_kernel(
         )
 
 
-@_jit
+@_jit_inline
 def store_reference(out: ReferenceSample, i: int, reference: tuple) -> None:
     position, velocity, acceleration, speed_limit = reference
     for k in range(3):

@@ -50,11 +50,13 @@ import numpy as np
 from numba import njit
 
 from maup_mj import numba_cache
-from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
+from maup_mj.numba_cache import INLINED_OPTIONS, KERNEL_OPTIONS, drop_stale_cache
 from maup_mj.params import DEFAULT_WAYPOINT_MODE, WAYPOINT_MODES
 
 drop_stale_cache(__file__, [numba_cache.__file__])
+# Loop kernels and the per-drone functions they inline (see numba_cache.INLINED_OPTIONS).
 _jit = njit(**KERNEL_OPTIONS)
+_jit_inline = njit(**INLINED_OPTIONS)
 
 DEFAULT_ACCELERATION_LEAD_S = 0.15
 """Default acceleration preview [s]: about the lag from commanded to achieved acceleration of
@@ -128,7 +130,7 @@ def governor_rows(state: GovernorState, rows: slice) -> GovernorState:
     return GovernorState(*(array[rows] for array in state))
 
 
-@_jit
+@_jit_inline
 def _clip_norm(x: float, y: float, z: float, limit: float) -> tuple:
     norm = math.sqrt(x * x + y * y + z * z)
     if norm > limit:
@@ -137,7 +139,7 @@ def _clip_norm(x: float, y: float, z: float, limit: float) -> tuple:
     return (x, y, z), False
 
 
-@_jit
+@_jit_inline
 def _steer(speed: float, u: tuple, velocity: tuple, step_s: float, max_accel: float) -> tuple:
     """Acceleration (norm <= max_accel) taking ``velocity`` to ``speed`` along ``u`` in one step."""
     a, _ = _clip_norm(
@@ -149,7 +151,7 @@ def _steer(speed: float, u: tuple, velocity: tuple, step_s: float, max_accel: fl
     return a
 
 
-@_jit
+@_jit_inline
 def governor_acceleration(
     position: tuple,
     velocity: tuple,
@@ -206,7 +208,7 @@ def governor_acceleration(
     return _steer(speed, (ux, uy, uz), velocity, step_s, max_accel), -1.0
 
 
-@_jit
+@_jit_inline
 def _advance(
     position: tuple,
     velocity: tuple,
@@ -228,12 +230,12 @@ def _advance(
     return p, v
 
 
-@_jit
+@_jit_inline
 def _row(a: np.ndarray, i: int) -> tuple:
     return (a[i, 0], a[i, 1], a[i, 2])
 
 
-@_jit
+@_jit_inline
 def _stops_within(
     position: tuple, velocity: tuple, goal: tuple, max_accel: float, step_s: float
 ) -> bool:
@@ -244,9 +246,9 @@ def _stops_within(
     return speed <= 1.01 * max_accel * step_s and d <= speed * step_s + 1e-9
 
 
-# A numba kernel of the hot path (per drone, per control period): its branches are the
-# governor's cases, kept in one function so that numba compiles it as one unit.
-@_jit
+# The hot path's governor (per drone, per control period), inlined into the loop kernels: its
+# branches are the governor's cases, kept in one function.
+@_jit_inline
 def governor_step(  # noqa: C901
     state: GovernorState,
     i: int,

@@ -22,10 +22,10 @@ from maup_mj.controllers.cascade import rotate_transposed as _rotate_transposed
 from maup_mj.fused_state import N_ROTORS as _N_ROTORS
 from maup_mj.fused_state import BemtRotors, DroneIndex, MjArrays, PeriodState, SlotTotals
 from maup_mj.motor import motor_step
-from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
+from maup_mj.numba_cache import INLINED_OPTIONS, drop_stale_cache
 
 drop_stale_cache(__file__, [numba_cache.__file__])
-_jit_inline = njit(**KERNEL_OPTIONS, inline="always")
+_jit_inline = njit(**INLINED_OPTIONS)
 
 
 @_jit_inline

@@ -74,7 +74,7 @@ from maup_mj.fused_state import (
     SlotTotals,
 )
 from maup_mj.mj_step_call import call_mj_step_intrinsic
-from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
+from maup_mj.numba_cache import INLINED_OPTIONS, KERNEL_OPTIONS, drop_stale_cache
 from maup_mj.rotor_power import rotor_power_kernel
 
 # The fused loop calls or inlines numba functions of these modules (see maup_mj.numba_cache).
@@ -84,7 +84,7 @@ drop_stale_cache(__file__, [module.__file__ for module in (*_CALLED_MODULES, *_U
 
 _jit = njit(**KERNEL_OPTIONS)
 # Helpers of the fused slot loop, inlined into it at the numba IR level.
-_jit_inline = njit(**KERNEL_OPTIONS, inline="always")
+_jit_inline = njit(**INLINED_OPTIONS)
 
 
 # --- Fused slot loop: MuJoCo stepped from compiled code ---------------------------------------

@@ -38,7 +38,7 @@ from typing import Any, NamedTuple
 import numba
 
 from maup_mj import numba_cache
-from maup_mj.numba_cache import KERNEL_OPTIONS, drop_stale_cache
+from maup_mj.numba_cache import INLINED_OPTIONS, drop_stale_cache
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_MOTOR_FILE = DATA_DIR / "motor_tmotor_mn4014_kv400.json"
@@ -256,10 +256,10 @@ def load_bench_test(path: str | Path | None = None) -> dict[str, Any]:
 
 
 # --- Kernels -----------------------------------------------------------------------------------
-# The parameters are validated positive, so no division here is by zero (KERNEL_OPTIONS'
+# The parameters are validated positive, so no division here is by zero (INLINED_OPTIONS'
 # error_model="numpy" lets the fused loop skip the exception check after each call).
 drop_stale_cache(__file__, [numba_cache.__file__])
-_jit = numba.njit(**KERNEL_OPTIONS)
+_jit = numba.njit(**INLINED_OPTIONS)
 
 
 @_jit

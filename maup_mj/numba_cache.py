@@ -1,6 +1,7 @@
 """How the hot path's numba kernels are compiled, and their on-disk cache kept in step.
 
-:data:`KERNEL_OPTIONS` are the options of every kernel the slot loop runs.
+:data:`KERNEL_OPTIONS` are the options of every kernel the slot loop runs, and
+:data:`INLINED_OPTIONS` those of the functions it inlines.
 
 numba keys a cached kernel on its own source file only. A kernel that calls (or inlines) a
 numba function of another module embeds that function's compiled code, so after an edit (or
@@ -38,6 +39,17 @@ KERNEL_OPTIONS: dict[str, Any] = {
 
 numba keys its cache on a kernel's source, not on its options, so every module that compiles
 with these lists this module among its cache dependencies (:func:`drop_stale_cache`).
+"""
+
+INLINED_OPTIONS: dict[str, Any] = {**KERNEL_OPTIONS, "inline": "always"}
+"""numba options of the per-drone and per-rotor functions the loop kernels call (the governor,
+cascade and mixer steps, the motor step, the rotor table lookup): numba inlines their IR into
+every numba caller, where a plain ``njit`` function stays a separate compiled function behind
+a call. Called from Python they compile on their own as usual.
+
+Inlining the governor, cascade and motor functions made the slot loop alone (``mj_step`` a
+no-op, one thread, 32 worlds x 2 drones) 18 % faster, 0.323 -> 0.264 us per drone-step, with
+bit-identical results; docs/scaling.md has the figures.
 """
 
 
