@@ -24,7 +24,7 @@ endif
 
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test lint format bench clean venv venv-dev policy physics-policies physics-baselines physics-report \
+.PHONY: demo test lint format bench bench-peer clean venv venv-dev policy physics-policies physics-baselines physics-report \
 	physics-policies-through physics-report-through
 
 $(BIN)/python:
@@ -65,8 +65,20 @@ format: $(VENV)/.installed-dev
 bench: $(VENV)/.installed
 	$(BIN)/maup-mj bench all
 
+# The peer simulator (Crazyflow, with JAX) in its own environment, pinned, and the stack
+# against it in one run (`maup-mj bench peer`; not part of `bench all`).
+PEER_VENV ?= .venv-peer
+PEER_REQUIREMENTS := maup_mj/bench/peer-requirements.txt
+$(PEER_VENV)/.installed: $(PEER_REQUIREMENTS)
+	$(PYTHON) -m venv $(PEER_VENV)
+	$(PEER_VENV)/bin/pip install --quiet -r $(PEER_REQUIREMENTS)
+	touch $@
+
+bench-peer: $(VENV)/.installed $(PEER_VENV)/.installed
+	$(BIN)/maup-mj bench peer --peer-python $(PEER_VENV)/bin/python
+
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(PEER_VENV) build *.egg-info .pytest_cache .ruff_cache
 
 # The shipped Tiny MAUP policies (maup_mj/checkpoints/tiny_maup_v{10,15,20}.pt): the
 # physics-trained, pruned Tiny MAUP of `physics-policies` below for each speed, exported

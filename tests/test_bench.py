@@ -7,17 +7,27 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from maup_mj.bench.command import BENCHMARKS, TARGET_OPTIONS
+from maup_mj.bench.command import BENCHMARKS, TARGET_OPTIONS, target_names
 from maup_mj.bench.distributed import available_executors, bench_distributed, print_distributed
 from maup_mj.bench.kinematic import bench_kinematic, print_kinematic
+from maup_mj.bench.peer import (
+    DEFAULT_PEER_PYTHON,
+    PEER_CONFIGS,
+    bench_peer,
+    peer_rates,
+    print_peer,
+    stack_rate,
+)
 from maup_mj.bench.physics import bench_physics, print_physics
 from maup_mj.cli import main
+from maup_mj.mujoco_arguments import resolved_threads
 from maup_mj.params import MAUPConfig
 
 
@@ -101,9 +111,40 @@ def test_distributed_target_times_each_executor(
 
 
 def test_every_target_is_a_command_line_choice() -> None:
-    assert set(BENCHMARKS) == {"physics", "kinematic", "render", "distributed"}
+    assert set(BENCHMARKS) == {"physics", "kinematic", "render", "distributed", "peer"}
     with pytest.raises(SystemExit):
         main(["bench", "nonsense"])
+
+
+def test_bench_all_leaves_out_the_peer_which_needs_its_own_environment() -> None:
+    assert target_names("all") == ["physics", "kinematic", "render", "distributed"]
+    assert target_names("peer") == ["peer"]
+
+
+def test_the_peer_target_says_how_to_set_the_peer_up(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="make bench-peer"):
+        bench_peer(0.1, peer_python=tmp_path / "missing" / "python")
+    # This interpreter has no Crazyflow: the peer script fails, and the error says where.
+    with pytest.raises(RuntimeError, match="the peer benchmark failed") as failure:
+        peer_rates(Path(sys.executable), 0.1, ((1, 1),))
+    assert "crazyflow" in str(failure.value) or "jax" in str(failure.value)
+
+
+def test_the_peer_comparison_times_our_stack_on_every_core() -> None:
+    rate, threads = stack_rate(1, 2, 0.1)
+    assert rate > 0.0 and threads == resolved_threads(None)
+
+
+@pytest.mark.skipif(not DEFAULT_PEER_PYTHON.exists(), reason="needs `make bench-peer`'s .venv-peer")
+def test_bench_peer_end_to_end(capsys: pytest.CaptureFixture[str]) -> None:
+    figures = bench_peer(0.3)
+    assert [(row["worlds"], row["drones_per_world"]) for row in figures["configs"]] == list(
+        PEER_CONFIGS
+    )
+    assert figures["peer"]["versions"]["crazyflow"] == "0.4.0"
+    assert all(row["stack_steps_per_s"] > 0 < row["peer_steps_per_s"] for row in figures["configs"])
+    print_peer(figures)
+    assert "crazyflow 0.4.0" in capsys.readouterr().out
 
 
 def fake_run(seconds: float, **options: Any) -> dict[str, Any]:

@@ -27,7 +27,7 @@ from maup_mj.camera_grid import GridLayout
 
 REPO = Path(__file__).resolve().parents[1]
 _IGNORE = shutil.ignore_patterns(
-    ".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache",
+    ".git", ".venv", ".venv-peer", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache",
     ".ruff_cache", "runs", "videos", "reports", "*.mp4",
 )  # fmt: skip
 

@@ -23,11 +23,17 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "kinematic": ("maup_mj.bench.kinematic", "bench_kinematic", "print_kinematic"),
     "render": ("maup_mj.bench.render", "bench_render_target", "print_render"),
     "distributed": ("maup_mj.bench.distributed", "bench_distributed", "print_distributed"),
+    "peer": ("maup_mj.bench.peer", "bench_peer", "print_peer"),
 }
 """Benchmark name -> (module, run function, print function)."""
 
+SETUP_TARGETS: frozenset[str] = frozenset({"peer"})
+"""Targets that need software the project does not install (``make bench-peer`` sets the peer
+up), left out of ``all``."""
+
 TARGET_OPTIONS: dict[str, tuple[str, ...]] = {
     "distributed": ("sweep", "repeats", "max_concurrent"),
+    "peer": ("peer_python",),
 }
 """Benchmark name -> the ``maup-mj bench`` options (argparse destinations) its run function
 takes as keyword arguments."""
@@ -59,7 +65,8 @@ def _resolve(name: str) -> tuple[Callable[..., dict[str, Any]], Callable[[dict],
 
 def add_bench_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj bench TARGET [--json] [--seconds S]`` (and the distributed
-    target's ``--sweep``, ``--repeats``, ``--max-concurrent``)."""
+    target's ``--sweep``, ``--repeats``, ``--max-concurrent``, the peer target's
+    ``--peer-python``)."""
     parser = subparsers.add_parser(
         "bench",
         help="measure throughput (physics stack vs bare MuJoCo, ...)",
@@ -80,6 +87,12 @@ def add_bench_command(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     _add_distributed_arguments(parser)
+    parser.add_argument(
+        "--peer-python",
+        default=None,
+        help="peer target: the interpreter with Crazyflow installed (default .venv-peer/bin/"
+        "python, which `make bench-peer` builds)",
+    )
     parser.set_defaults(func=_run_bench)
 
 
@@ -93,10 +106,18 @@ def _add_distributed_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def target_names(target: str) -> list[str]:
+    """The benchmarks ``maup-mj bench TARGET`` runs: ``all`` is every target but
+    :data:`SETUP_TARGETS`."""
+    if target == "all":
+        return [name for name in BENCHMARKS if name not in SETUP_TARGETS]
+    return [target]
+
+
 def _run_bench(args: argparse.Namespace) -> int:
     if not args.seconds > 0:
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
-    names = list(BENCHMARKS) if args.target == "all" else [args.target]
+    names = target_names(args.target)
     results = {}
     for name in names:
         run, show = _resolve(name)

@@ -1,0 +1,126 @@
+"""``maup-mj bench peer``: the full physics stack against Crazyflow, measured in one run.
+
+Crazyflow (a JAX quadrotor simulator with its own rigid-body ODE, no physics engine) is the
+fastest CPU drone simulator this project has measured. ``make bench-peer`` installs it, pinned
+(``peer-requirements.txt``), in its own environment ``.venv-peer``, since its JAX, Flax and
+MJX are nothing the project needs, and runs this target, which:
+
+1. runs :mod:`maup_mj.bench.peer_crazyflow` in the peer's interpreter for every
+   configuration (best of three rounds, 1,000 physics steps per jitted call), then
+2. times our full stack (:meth:`~maup_mj.mujoco_backend.MujocoBackend.fly_slot` flying random
+   hops with the default physics, every core) on the same configurations, best of three
+   rounds, and reports both and their ratio.
+
+The two do different work per drone-step, and the table says so rather than hiding it: ours
+is MuJoCo plus the governor, cascaded PID, blade-element rotor table, motor and ESC and the
+energy bookkeeping at 500 Hz physics and 250 Hz control in float64; Crazyflow's is its own
+rigid-body ODE with its position and attitude controllers in float32. Both run on every
+core of the machine. Figures are printed, never asserted.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from maup_mj.bench.physics import _ROUNDS, _reset_inside, _stack_rate
+from maup_mj.params import MAUPConfig
+
+PEER_CONFIGS: tuple[tuple[int, int], ...] = ((1, 1), (1, 2), (1, 8), (32, 2), (1024, 2))
+"""(worlds, drones per world) compared."""
+
+DEFAULT_PEER_PYTHON = Path(".venv-peer/bin/python")
+"""The peer's interpreter as ``make bench-peer`` builds it."""
+
+PEER_SCRIPT = Path(__file__).with_name("peer_crazyflow.py")
+PEER_REQUIREMENTS = Path(__file__).with_name("peer-requirements.txt")
+
+
+def peer_rates(python: Path, seconds: float, configs: tuple[tuple[int, int], ...]) -> dict:
+    """Run the peer script in ``python``; its JSON result.
+
+    Raises:
+        ValueError: No interpreter at ``python``.
+        RuntimeError: The peer script failed, or its drones did not stay finite.
+    """
+    if not python.exists():
+        raise ValueError(
+            f"no peer interpreter at {python}: `make bench-peer` builds one in .venv-peer "
+            f"(Crazyflow and JAX pinned in {PEER_REQUIREMENTS.name})"
+        )
+    command = [str(python), str(PEER_SCRIPT), repr(seconds), *(f"{w},{d}" for w, d in configs)]
+    completed = subprocess.run(command, capture_output=True, text=True, check=False)
+    if completed.returncode != 0:
+        tail = "\n".join(completed.stderr.strip().splitlines()[-5:])
+        raise RuntimeError(f"the peer benchmark failed in {python}:\n{tail}")
+    result = json.loads(completed.stdout.strip().splitlines()[-1])
+    diverged = [entry for entry in result["configs"] if not entry["finite"]]
+    if diverged:
+        raise RuntimeError(f"the peer's drones diverged (its rate would time NaN): {diverged}")
+    return result
+
+
+def stack_rate(n_worlds: int, n_uavs: int, seconds: float) -> tuple[float, int]:
+    """Best of ``_ROUNDS`` rounds of the full stack [drone-steps/s], and its threads."""
+    # deferred: imports numba
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    backend = MujocoBackend(MAUPConfig().with_scenario(n_uavs=n_uavs), n_worlds)
+    try:
+        rng = np.random.default_rng(0)
+        _reset_inside(backend, rng)
+        best = 0.0
+        for _ in range(_ROUNDS):
+            rate, _ = _stack_rate(backend, rng, seconds / _ROUNDS)
+            best = max(best, rate)
+        return best, backend.threads
+    finally:
+        backend.close()
+
+
+def bench_peer(seconds: float = 3.0, peer_python: str | Path | None = None) -> dict[str, Any]:
+    """The stack and Crazyflow on :data:`PEER_CONFIGS`, same run (see the module docstring).
+
+    Args:
+        seconds: Measuring time per configuration and simulator [s].
+        peer_python: The peer's interpreter (default :data:`DEFAULT_PEER_PYTHON`).
+    """
+    if not seconds > 0:
+        raise ValueError(f"seconds must be > 0, got {seconds!r}")
+    peer = peer_rates(Path(peer_python or DEFAULT_PEER_PYTHON), seconds, PEER_CONFIGS)
+    rows = []
+    threads = 0
+    for entry in peer["configs"]:
+        ours, threads = stack_rate(entry["worlds"], entry["drones_per_world"], seconds)
+        rows.append(
+            {
+                "worlds": entry["worlds"],
+                "drones_per_world": entry["drones_per_world"],
+                "stack_steps_per_s": ours,
+                "peer_steps_per_s": entry["steps_per_s"],
+                "stack_over_peer": ours / entry["steps_per_s"],
+            }
+        )
+    return {
+        "unit": "drone-physics-steps per second (drones x physics steps / wall s)",
+        "peer": {key: peer[key] for key in ("simulator", "versions", "devices", "steps_per_call")},
+        "threads": threads,
+        "configs": rows,
+    }
+
+
+def print_peer(figures: dict[str, Any]) -> None:
+    """The comparison as a table."""
+    versions = ", ".join(f"{name} {number}" for name, number in figures["peer"]["versions"].items())
+    print(f"full stack ({figures['threads']} threads) against {versions} [drone-steps/s]")
+    print(f"{'worlds x drones':<17}{'stack':>12}{'crazyflow':>12}{'stack / peer':>14}")
+    for row in figures["configs"]:
+        shape = f"{row['worlds']} x {row['drones_per_world']}"
+        print(
+            f"{shape:<17}{row['stack_steps_per_s']:>12,.0f}{row['peer_steps_per_s']:>12,.0f}"
+            f"{row['stack_over_peer']:>14.2f}"
+        )
