@@ -267,6 +267,22 @@ def test_the_slot_loop_kernels_are_compiled_without_reference_counting() -> None
         assert kernel.targetoptions["_nrt"] is False, kernel.py_func.__name__
 
 
+def test_the_per_drone_functions_are_inlined_into_the_slot_loop() -> None:
+    """numba_cache.INLINED_OPTIONS: numba inlines them at its IR level (not a call each)."""
+    from maup_mj.controllers import cascade, governor
+
+    from maup_mj import bemt, bemt_step, motor
+
+    per_drone = (
+        governor.governor_step, cascade.cascade_step, cascade.mix, motor.motor_step,
+        motor.motor_step_at_voltage, bemt_step.bemt_physics_step, bemt_step.speed_for_thrust,
+        bemt.rotor_loads_from_table,
+    )  # fmt: skip
+    for function in per_drone:
+        assert function.targetoptions["inline"] == "always", function.py_func.__name__
+    assert kernels.fused_slot_kernel.targetoptions.get("inline", "never") == "never"
+
+
 def test_mj_step_address_is_the_bindings_mj_step() -> None:
     """Stepping through the address equals mujoco.mj_step bit for bit (MjData state)."""
     import mujoco
