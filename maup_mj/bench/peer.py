@@ -14,7 +14,8 @@ MJX are nothing the project needs, and runs this target, which:
 The two do different work per drone-step, and the table says so rather than hiding it: ours
 is MuJoCo plus the governor, cascaded PID, blade-element rotor table, motor and ESC and the
 energy bookkeeping at 500 Hz physics and 250 Hz control in float64; Crazyflow's is its own
-rigid-body ODE with its position and attitude controllers in float32. Both run on every
+rigid-body ODE at 500 Hz with its position (100 Hz) and attitude (500 Hz) controllers in
+float32. Both run on every
 core of the machine. Figures are printed, never asserted.
 """
 

@@ -10,9 +10,10 @@ prints one JSON object: the versions and, per configuration, the best of three r
 drones x physics steps per wall second.
 
 What is timed: Crazyflow's default drone and dynamics (first-principles rigid body, its own
-ODE, float32) at 500 Hz with its position ("state") controller, every drone commanded to hold
-a point 1 m up; each call runs 1,000 physics steps inside one jitted ``lax.scan``
-(``Sim.step(n)``), so no Python runs between steps.
+ODE, float32) at 500 Hz with its position ("state") controller at its default 100 Hz over
+its attitude controller at 500 Hz, every drone commanded to hold a point 1 m up; each call
+runs 1,000 physics steps inside one jitted ``lax.scan`` (``Sim.step(n)``), so no Python runs
+between steps.
 """
 
 from __future__ import annotations
