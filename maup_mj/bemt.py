@@ -31,10 +31,8 @@ Method (see docs/rotor.md for the equations and the sources):
    speed). The direct solve has a Reynolds-dependent polar (no Mach effect); the table
    assumes the coefficients Reynolds-independent, which costs a few per cent away from the
    reference speed (measured in docs/rotor.md); :func:`rotor_loads_from_table` is the numba
-   lookup (bilinear, clamped at the grid edges). It lives here, next to :class:`TableGrid`,
-   because the compiled slot loop (:mod:`maup_mj.compiled`) inlines it.
-
-No MuJoCo import here: the physics backend calls the numba lookup from its compiled loop.
+   lookup (bilinear, clamped at the grid edges), here next to :class:`TableGrid` (and with
+   no MuJoCo import) because the compiled slot loop (:mod:`maup_mj.compiled`) inlines it.
 """
 
 from __future__ import annotations
@@ -47,13 +45,16 @@ import numba
 import numpy as np
 
 from maup_mj import induced_velocity as induced_velocity_module
+from maup_mj import numba_cache
 from maup_mj import propeller as propeller_module
 from maup_mj.induced_velocity import induced_velocity
-from maup_mj.numba_cache import drop_stale_cache
+from maup_mj.numba_cache import INLINED_OPTIONS, drop_stale_cache
 from maup_mj.propeller import Propeller, PropellerGeometry, polar_at
 
-# The solver calls numba functions of these modules.
-drop_stale_cache(__file__, [induced_velocity_module.__file__, propeller_module.__file__])
+# The solver calls numba functions of these modules; the lookup compiles with INLINED_OPTIONS.
+drop_stale_cache(
+    __file__, [induced_velocity_module.__file__, propeller_module.__file__, numba_cache.__file__]
+)
 
 SEA_LEVEL_DENSITY_KGPM3 = 1.225
 
@@ -519,7 +520,7 @@ def hover_point(
 # ---------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(**INLINED_OPTIONS)
 def _bilinear(table: np.ndarray, iz: int, ix: int, tz: float, tx: float) -> float:
     return (1.0 - tz) * ((1.0 - tx) * table[iz, ix] + tx * table[iz, ix + 1]) + tz * (
         (1.0 - tx) * table[iz + 1, ix] + tx * table[iz + 1, ix + 1]
@@ -546,8 +547,7 @@ class TableGrid(NamedTuple):
     hover_ct: float
 
 
-# Inlined into the slot loop; error_model="numpy" spares it an exception check per call.
-@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@numba.njit(**INLINED_OPTIONS)
 def rotor_loads_from_table(
     ct_table: np.ndarray,
     cq_table: np.ndarray,

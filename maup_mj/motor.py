@@ -259,16 +259,16 @@ def load_bench_test(path: str | Path | None = None) -> dict[str, Any]:
 # The parameters are validated positive, so no division here is by zero (INLINED_OPTIONS'
 # error_model="numpy" lets the fused loop skip the exception check after each call).
 drop_stale_cache(__file__, [numba_cache.__file__])
-_jit = numba.njit(**INLINED_OPTIONS)
+_jit_inline = numba.njit(**INLINED_OPTIONS)
 
 
-@_jit
+@_jit_inline
 def _ramp(omega_radps: float) -> float:
     """Fade factor in [0, 1] of the no-load loss near standstill (FRICTION_RAMP_RADPS)."""
     return min(1.0, max(omega_radps, 0.0) / FRICTION_RAMP_RADPS)
 
 
-@_jit
+@_jit_inline
 def _phase_current(
     omega_radps: float, omega_cmd_radps: float, bus_voltage_v: float, params: MotorConstants
 ) -> float:
@@ -293,7 +293,7 @@ def _phase_current(
     return min(max(wanted, lower), upper)
 
 
-@_jit
+@_jit_inline
 def _bus_power(terminal_voltage_v: float, phase_current_a: float, params: MotorConstants) -> float:
     """Power drawn from the battery [W] for a given motor terminal voltage and current."""
     terminal_power = terminal_voltage_v * phase_current_a
@@ -304,7 +304,7 @@ def _bus_power(terminal_voltage_v: float, phase_current_a: float, params: MotorC
     return 0.0
 
 
-@_jit
+@_jit_inline
 def motor_step_at_voltage(
     omega_radps: float,
     omega_cmd_radps: float,
@@ -377,7 +377,7 @@ def motor_step_at_voltage(
     return new_omega, current, duty, power / bus_voltage_v, power
 
 
-@_jit
+@_jit_inline
 def motor_step(
     omega_radps: float,
     omega_cmd_radps: float,
@@ -394,7 +394,7 @@ def motor_step(
     )
 
 
-@_jit
+@_jit_inline
 def steady_state_at_voltage(
     omega_radps: float, load_torque_nm: float, bus_voltage_v: float, params: MotorConstants
 ) -> tuple[float, float, float, float, float]:
@@ -422,7 +422,7 @@ def steady_state_at_voltage(
     return current, voltage, voltage / bus_voltage_v, power, efficiency
 
 
-@_jit
+@_jit_inline
 def steady_state(
     omega_radps: float, load_torque_nm: float, params: MotorConstants
 ) -> tuple[float, float, float, float, float]:
@@ -430,7 +430,7 @@ def steady_state(
     return steady_state_at_voltage(omega_radps, load_torque_nm, params.bus_voltage, params)
 
 
-@_jit
+@_jit_inline
 def speed_droop(load_torque_nm: float, params: MotorConstants) -> float:
     """Steady speed shortfall ``Omega_cmd - Omega`` [rad/s] of the ESC loop under a load.
 
