@@ -142,7 +142,9 @@ def test_bench_peer_end_to_end(capsys: pytest.CaptureFixture[str]) -> None:
         PEER_CONFIGS
     )
     assert figures["peer"]["versions"]["crazyflow"] == "0.4.0"
-    assert all(row["stack_steps_per_s"] > 0 < row["peer_steps_per_s"] for row in figures["configs"])
+    for row in figures["configs"]:
+        assert row["stack_steps_per_s"] > 0 < row["peer_steps_per_s"]
+        assert abs(row["peer_mean_altitude_m"] - 1.0) < 0.2  # the peer's drones hover
     print_peer(figures)
     assert "crazyflow 0.4.0" in capsys.readouterr().out
 

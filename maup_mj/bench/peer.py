@@ -104,6 +104,8 @@ def bench_peer(seconds: float = 3.0, peer_python: str | Path | None = None) -> d
                 "stack_steps_per_s": ours,
                 "peer_steps_per_s": entry["steps_per_s"],
                 "stack_over_peer": ours / entry["steps_per_s"],
+                # The peer's drones held their 1 m point (a check that it simulated flight).
+                "peer_mean_altitude_m": entry["mean_altitude_m"],
             }
         )
     return {
