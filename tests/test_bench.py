@@ -23,9 +23,8 @@ from maup_mj.bench.peer import (
     bench_peer,
     peer_rates,
     print_peer,
-    stack_rate,
 )
-from maup_mj.bench.physics import bench_physics, print_physics
+from maup_mj.bench.physics import bench_physics, print_physics, stack_rate
 from maup_mj.cli import main
 from maup_mj.mujoco_arguments import resolved_threads
 from maup_mj.params import MAUPConfig
@@ -53,13 +52,13 @@ def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]
 
 
 def test_the_loop_alone_holds_the_drones_still_and_mujoco_is_given_back() -> None:
-    from maup_mj.bench.physics import _loop_rate, _reset_inside
+    from maup_mj.bench.physics import _loop_rate, reset_inside
     from maup_mj.mj_step_call import mj_step_address, no_op_step_address
     from maup_mj.mujoco_backend import MujocoBackend
 
     backend = MujocoBackend(MAUPConfig().with_scenario(n_uavs=2), 1)
     rng = np.random.default_rng(0)
-    _reset_inside(backend, rng)
+    reset_inside(backend, rng)
     start = backend.positions_m().copy()
     backend._mj_step_address = no_op_step_address()
     backend.fly_slot(start[..., :2] + 5.0, np.ones((1, 2), dtype=bool))

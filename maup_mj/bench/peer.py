@@ -26,10 +26,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from maup_mj.bench.physics import _ROUNDS, _reset_inside, _stack_rate
-from maup_mj.params import MAUPConfig
+from maup_mj.bench.physics import stack_rate
 
 PEER_CONFIGS: tuple[tuple[int, int], ...] = ((1, 1), (1, 2), (1, 8), (32, 2), (1024, 2))
 """(worlds, drones per world) compared."""
@@ -63,24 +60,6 @@ def peer_rates(python: Path, seconds: float, configs: tuple[tuple[int, int], ...
     if diverged:
         raise RuntimeError(f"the peer's drones diverged (its rate would time NaN): {diverged}")
     return result
-
-
-def stack_rate(n_worlds: int, n_uavs: int, seconds: float) -> tuple[float, int]:
-    """Best of ``_ROUNDS`` rounds of the full stack [drone-steps/s], and its threads."""
-    # deferred: imports numba
-    from maup_mj.mujoco_backend import MujocoBackend
-
-    backend = MujocoBackend(MAUPConfig().with_scenario(n_uavs=n_uavs), n_worlds)
-    try:
-        rng = np.random.default_rng(0)
-        _reset_inside(backend, rng)
-        best = 0.0
-        for _ in range(_ROUNDS):
-            rate, _ = _stack_rate(backend, rng, seconds / _ROUNDS)
-            best = max(best, rate)
-        return best, backend.threads
-    finally:
-        backend.close()
 
 
 def bench_peer(seconds: float = 3.0, peer_python: str | Path | None = None) -> dict[str, Any]:

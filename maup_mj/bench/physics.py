@@ -193,7 +193,7 @@ def _loop_rate(backend: Any, rng: np.random.Generator, seconds: float) -> float:
         rate, _ = _stack_rate(backend, rng, seconds)
     finally:
         backend._mj_step_address = real
-        _reset_inside(backend, rng)
+        reset_inside(backend, rng)
     return rate
 
 
@@ -222,10 +222,29 @@ def _layout_entries(layouts: dict[str, Any], best: dict[str, float]) -> dict[str
     }
 
 
-def _reset_inside(backend: Any, rng: np.random.Generator) -> None:
+def reset_inside(backend: Any, rng: np.random.Generator) -> None:
     """Reset every drone at a random position in the middle of the area (hops stay inside)."""
     side = backend.config.scenario.area_side_m
     backend.reset(rng.uniform(0.3 * side, 0.7 * side, (backend.n_worlds, backend.n_uavs, 2)))
+
+
+def stack_rate(n_worlds: int, n_uavs: int, seconds: float) -> tuple[float, int]:
+    """Best of ``_ROUNDS`` rounds of the full stack on every core [drone-steps/s], and the
+    threads it ran on (a fresh default backend, random hops as in :func:`bench_physics`)."""
+    # deferred: imports numba
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    backend = MujocoBackend(MAUPConfig().with_scenario(n_uavs=n_uavs), n_worlds)
+    try:
+        rng = np.random.default_rng(0)
+        reset_inside(backend, rng)
+        best = 0.0
+        for _ in range(_ROUNDS):
+            rate, _ = _stack_rate(backend, rng, seconds / _ROUNDS)
+            best = max(best, rate)
+        return best, backend.threads
+    finally:
+        backend.close()
 
 
 def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any]:
@@ -247,7 +266,7 @@ def _measure_layouts(
     rng = np.random.default_rng(0)
     backend = layouts[""]
     for candidate in layouts.values():
-        _reset_inside(candidate, rng)
+        reset_inside(candidate, rng)
     per_round = seconds / _ROUNDS
     cores = backend.threads
     best: dict[str, float] = {}
@@ -379,7 +398,7 @@ def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 2) -> dict[str, Any]
     config = MAUPConfig().with_scenario(n_uavs=n_uavs)
     backend = MujocoBackend(config, n_worlds)
     rng = np.random.default_rng(0)
-    _reset_inside(backend, rng)
+    reset_inside(backend, rng)
     cores = backend.threads
     best = {1: 0.0, cores: 0.0}
     try:
