@@ -120,8 +120,12 @@ def energy_model_kwargs(args: argparse.Namespace, config: MAUPConfig) -> dict[st
     return energy_model_backend_kwargs(args.energy_model, config.power.name)
 
 
-def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--rotor-model`` and ``--waypoint-mode`` (MuJoCo backend only)."""
+def add_physics_arguments(parser: argparse.ArgumentParser, *, threads: bool = True) -> None:
+    """Add ``--rotor-model``, ``--waypoint-mode`` and ``--threads`` (MuJoCo backend only).
+
+    ``threads=False`` leaves ``--threads`` out, for commands whose drones all fly in one MuJoCo
+    model (one physics chunk: nothing to step in parallel).
+    """
     parser.add_argument(
         "--rotor-model",
         choices=list(ROTOR_MODELS),
@@ -135,6 +139,8 @@ def add_physics_arguments(parser: argparse.ArgumentParser) -> None:
         help="MuJoCo backend: 'stop' flies, then hovers on each waypoint; 'through' arrives at "
         "the waypoint at the slot end and carries on (default %(default)s)",
     )
+    if not threads:
+        return
     parser.add_argument(
         "--threads",
         type=_positive_int,
@@ -151,7 +157,7 @@ def physics_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "rotor_model": args.rotor_model,
         "waypoint_mode": args.waypoint_mode,
-        "threads": args.threads,
+        "threads": getattr(args, "threads", None),
     }
 
 

@@ -189,6 +189,24 @@ def test_unknown_camera_fails_before_the_episode(tmp_path: Path) -> None:
     assert not (tmp_path / "v.mp4").exists()
 
 
+@pytest.mark.render
+def test_render_command_flies_the_rotor_model_and_waypoint_mode_asked_for(
+    gl_backend: str, tmp_path: Path
+) -> None:
+    args = _render_args(
+        tmp_path, "--policy", "hover", "--size", "160x120", "--fps", "5", "--vehicles", "4",
+        "--rotor-model", "momentum-constant-speed", "--waypoint-mode", "through",
+    )  # fmt: skip
+    assert args.func(args) == 0
+    summary = json.loads((tmp_path / "v.json").read_text())
+    assert summary["rotor_model"] == "momentum-constant-speed"
+    assert summary["waypoint_mode"] == "through"
+    # Evidence that the option reached the physics: hovering for the 1 s slot on the
+    # constant-speed momentum model costs P0 + Pi per UAV (the bemt default costs more).
+    hover_power_w = MAUPConfig().power.hover_power_w
+    np.testing.assert_allclose(summary["energy_per_uav_j"], hover_power_w * 1.0, rtol=0.01)
+
+
 def test_frame_period_snaps_to_whole_physics_steps() -> None:
     from maup_mj.video import snap_frame_period_s
 

@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from maup_mj.cli_common import add_scenario_arguments, config_from_args, seed_argument
+from maup_mj.cli_common import (
+    add_physics_arguments,
+    add_scenario_arguments,
+    config_from_args,
+    physics_kwargs,
+    seed_argument,
+)
 from maup_mj.video.episode import render_episode
 from maup_mj.video.settings import START_MODES, X264_PRESETS, VideoSettings, parse_size
 
@@ -23,6 +29,8 @@ def add_render_command(subparsers: argparse._SubParsersAction) -> None:
     )
     _add_episode_arguments(parser)
     _add_video_arguments(parser)
+    # The highway arena holds every drone in one MuJoCo model: one chunk, so no --threads.
+    add_physics_arguments(parser, threads=False)
     add_scenario_arguments(parser)
     parser.set_defaults(func=_run_render_command)
 
@@ -127,6 +135,7 @@ def _run_render_command(args: argparse.Namespace) -> int:
         settings=settings,
         frames_dir=args.frames,
         start=args.start,
+        backend_kwargs=physics_kwargs(args),
     )
     print(
         f"wrote {summary['video']} ({summary['frames']} frames, "

@@ -358,6 +358,8 @@ def _summary(
         "frames_dir": str(frames_path) if frames_path is not None else None,
         "policy": request.policy.name,
         "backend": "mujoco",
+        "rotor_model": env.backend.rotor_model,
+        "waypoint_mode": env.backend.waypoint_mode,
         "gl_backend": request.gl_backend,
         "seed": request.seed,
         "start": request.start,
