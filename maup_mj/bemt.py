@@ -148,8 +148,7 @@ def _annulus_loads(
     return d_t - momentum, d_t, d_q, d_h
 
 
-# numba kernel, kept whole: the bracket search and the Illinois iteration share their state.
-# A numba kernel (the BEMT solve of one annulus): kept whole, as one compiled unit.
+# A numba kernel, kept whole: the bracket search and the Illinois iteration share their state.
 @numba.njit(cache=True, nogil=True)
 def _solve_annulus(  # noqa: C901
     w_guess: float,
