@@ -15,8 +15,7 @@ The two do different work per drone-step, and the table says so rather than hidi
 is MuJoCo plus the governor, cascaded PID, blade-element rotor table, motor and ESC and the
 energy bookkeeping at 500 Hz physics and 250 Hz control in float64; Crazyflow's is its own
 rigid-body ODE at 500 Hz with its position (100 Hz) and attitude (500 Hz) controllers in
-float32. Both run on every
-core of the machine. Figures are printed, never asserted.
+float32. Both run on every core of the machine. Figures are printed, never asserted.
 """
 
 from __future__ import annotations
