@@ -3,14 +3,20 @@
 mj_step is called through its address (a runtime argument) with an LLVM indirect call
 instead of a ctypes function object: numba refuses to cache functions that hold ctypes
 pointers (they are "dynamic globals"), and the address changes from process to process.
+
+:func:`profiling_timer_off` switches off the stage timer the Python bindings install, for the
+slot loop.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import glob
 import os
+import threading
+from collections.abc import Iterator
 
 from llvmlite import ir as llvm_ir
 from numba import cfunc, njit, types
@@ -37,12 +43,20 @@ def call_mj_step_intrinsic(typingctx, function_address, model_address, data_addr
 def mj_step_address() -> int:
     """Address of MuJoCo's C ``mj_step`` in the library the ``mujoco`` bindings use.
 
-    The library is looked up among the already loaded ones (``RTLD_NOLOAD`` where the platform
-    has it), so the kernels step with the very instance the Python bindings use.
-
     Raises:
         RuntimeError: If no MuJoCo shared library is found next to the ``mujoco`` package.
     """
+    library = _mujoco_library()
+    address = ctypes.cast(library.mj_step, ctypes.c_void_p).value
+    if not address:
+        raise RuntimeError(f"mj_step not found in {library._name}")
+    return int(address)
+
+
+@functools.cache
+def _mujoco_library() -> ctypes.CDLL:
+    """MuJoCo's shared library, looked up among the already loaded ones (``RTLD_NOLOAD``
+    where the platform has it), so that it is the very instance the Python bindings use."""
     import mujoco
 
     directory = os.path.dirname(mujoco.__file__)
@@ -55,13 +69,55 @@ def mj_step_address() -> int:
         raise RuntimeError(f"no MuJoCo shared library (libmujoco.so*) found in {directory}")
     mode = getattr(os, "RTLD_NOLOAD", 0) or ctypes.DEFAULT_MODE
     try:
-        library = ctypes.CDLL(paths[0], mode=mode)
+        return ctypes.CDLL(paths[0], mode=mode)
     except OSError:
-        library = ctypes.CDLL(paths[0])
-    address = ctypes.cast(library.mj_step, ctypes.c_void_p).value
-    if not address:
-        raise RuntimeError(f"mj_step not found in {paths[0]}")
-    return int(address)
+        return ctypes.CDLL(paths[0])
+
+
+class _TimerSwitch:
+    """The process-wide ``mjcb_time`` switch behind :func:`profiling_timer_off`."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._users = 0
+        self._saved: int | None = None
+
+    def enter(self) -> None:
+        with self._lock:
+            if self._users == 0:
+                variable = ctypes.c_void_p.in_dll(_mujoco_library(), "mjcb_time")
+                self._saved = variable.value
+                variable.value = None
+            self._users += 1
+
+    def leave(self) -> None:
+        with self._lock:
+            self._users -= 1
+            if self._users == 0:
+                ctypes.c_void_p.in_dll(_mujoco_library(), "mjcb_time").value = self._saved
+
+
+_TIMER_SWITCH = _TimerSwitch()
+
+
+@contextlib.contextmanager
+def profiling_timer_off() -> Iterator[None]:
+    """MuJoCo's stage timer off while the block runs; the callback before it is restored.
+
+    Importing the ``mujoco`` Python bindings installs a clock callback in MuJoCo's global
+    ``mjcb_time`` (``mujoco.get_mjcb_time()`` still answers None); ``mj_step`` then reads the
+    clock at the start and end of every pipeline stage to fill ``MjData.timer``. On this
+    machine that cost about 0.9 us per ``mj_step`` call (one drone, the MJCF as written:
+    2.06 -> 1.18 us), as much as the rest of the step. Nothing in the physics reads it: the
+    trajectories are bit-identical either way (tests/test_fused_slot.py). Inside the block
+    ``MjData.timer`` durations stay 0. Blocks may nest and run in several threads at once:
+    the first to enter saves the callback, the last to leave puts it back.
+    """
+    _TIMER_SWITCH.enter()
+    try:
+        yield
+    finally:
+        _TIMER_SWITCH.leave()
 
 
 @njit(cache=True, nogil=True)

@@ -18,6 +18,7 @@ import numpy as np
 from maup_mj import compiled as kernels
 from maup_mj.backend import SlotResult
 from maup_mj.fused_state import SlotTotals
+from maup_mj.mj_step_call import profiling_timer_off
 from maup_mj.mujoco_chunks import FusedChunk
 from maup_mj.params import PHYSICS
 from maup_mj.rotor_power import RotorPowerBuffers
@@ -92,6 +93,8 @@ def run_segment(
 ) -> list[int]:
     """Run physics steps [begin, end) of the slot loop in every chunk; their status codes.
 
+    MuJoCo's stage timer is off meanwhile (:func:`~maup_mj.mj_step_call.profiling_timer_off`).
+
     Args:
         chunks: The chunks' kernel arguments.
         kernel_constants: (address of MuJoCo's ``mj_step``, bemt rotor?, physics timestep [s]).
@@ -124,9 +127,10 @@ def run_segment(
             chunk.status,
         )
 
-    if pool is not None:
-        return list(pool.map(run, chunks))
-    return [run(chunk) for chunk in chunks]
+    with profiling_timer_off():
+        if pool is not None:
+            return list(pool.map(run, chunks))
+        return [run(chunk) for chunk in chunks]
 
 
 @dataclass(frozen=True)

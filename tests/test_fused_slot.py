@@ -298,3 +298,57 @@ def test_mj_step_address_is_the_bindings_mj_step() -> None:
         mj_step_call.call_mj_step(mj_step_call.mj_step_address(), model._address, datas[1]._address)
     for field in ("qpos", "qvel", "act", "qacc", "sensordata"):
         np.testing.assert_array_equal(getattr(datas[0], field), getattr(datas[1], field))
+
+
+def _timer_callback() -> int | None:
+    """The address in MuJoCo's global ``mjcb_time`` (None when unset)."""
+    import ctypes
+
+    return ctypes.c_void_p.in_dll(mj_step_call._mujoco_library(), "mjcb_time").value
+
+
+def test_profiling_timer_is_off_inside_the_block_and_restored_after() -> None:
+    from maup_mj.vehicle import load_quadrotor_model
+
+    model = load_quadrotor_model()
+    data = mujoco.MjData(model)
+    before = _timer_callback()
+    assert before is not None  # the bindings installed their clock
+    with mj_step_call.profiling_timer_off():
+        with mj_step_call.profiling_timer_off():  # nested: the inner exit keeps it off
+            pass
+        assert _timer_callback() is None
+        mujoco.mj_step(model, data, 20)
+        assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0.0
+    assert _timer_callback() == before
+    mujoco.mj_step(model, data, 20)
+    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0
+
+
+def test_the_slot_loop_flies_without_the_timer_and_the_timer_changes_nothing(
+    fused_run, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import contextlib
+
+    from maup_mj import mujoco_slot
+
+    rotor_model, (results, times, seen, qpos) = fused_run
+    before = _timer_callback()
+    # The same flight with MuJoCo's stage timer left on: bit-identical (a consistency check).
+    monkeypatch.setattr(mujoco_slot, "profiling_timer_off", contextlib.nullcontext)
+    timed, timed_times, timed_seen, timed_qpos = _fly(rotor_model=rotor_model)
+    assert _timer_callback() == before
+    np.testing.assert_array_equal(qpos, timed_qpos)
+    np.testing.assert_array_equal(seen, timed_seen)
+    assert times == timed_times
+    _assert_same_slots(results, timed, 0.0, 0.0)
+
+
+def test_the_slot_loop_steps_mujoco_with_its_timer_off() -> None:
+    backend = MujocoBackend(ONE_UAV, 1)
+    start = backend.reset(np.full((1, 1, 2), 100.0))
+    backend.fly_slot(start[..., :2] + 5.0, np.ones((1, 1), bool))
+    step_timer = backend.datas[0].timer[mujoco.mjtTimer.mjTIMER_STEP]
+    steps, duration_s = step_timer.number, step_timer.duration
+    backend.close()
+    assert steps == 2000 and duration_s == 0.0

@@ -76,17 +76,25 @@ def _bare_rate(
         seconds: Measuring time [s].
         from_state: Start every call from the chunks' current state with their last motor
             commands and drag forces held, instead of the exact hover equilibrium.
-        flight_options: Keep the MuJoCo stages the backend skips in flight switched off
-            (``backend.flight_disable_flags``); False (default) steps the models with the
-            options they were compiled with, MuJoCo's full pipeline.
+        flight_options: Skip what the backend skips in flight: the MuJoCo stages it switches
+            off (``backend.flight_disable_flags``) and the bindings' stage timer
+            (:func:`~maup_mj.mj_step_call.profiling_timer_off`). False (default) steps the
+            models as a user of the bindings gets them: the options they were compiled with,
+            MuJoCo's full pipeline, timer on.
     """
+    # deferred: imports numba
+    from maup_mj.mj_step_call import profiling_timer_off
+
     models = backend.models
     saved = [model.opt.disableflags for model in models]
     if not flight_options:
         for model in models:
             model.opt.disableflags &= ~backend.flight_disable_flags
     try:
-        return _step_rate(backend, seconds, from_state)
+        if not flight_options:
+            return _step_rate(backend, seconds, from_state)
+        with profiling_timer_off():
+            return _step_rate(backend, seconds, from_state)
     finally:
         for model, flags in zip(models, saved, strict=True):
             model.opt.disableflags = flags
@@ -388,10 +396,11 @@ def bench_physics(
     }
 
 
-def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 2) -> dict[str, Any]:
+def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 3) -> dict[str, Any]:
     """The stack on one thread and on all of them, alternating, at ``n_worlds`` x ``n_uavs``
     (default :data:`SCALING_CONFIG`); each figure is the best of ``rounds`` rounds of one
-    slot."""
+    slot, after one unmeasured slot on every thread (it starts the worker threads, and
+    MuJoCo's and numba's first touch of each chunk's memory happens there)."""
     # deferred: imports numba
     from maup_mj.mujoco_backend import MujocoBackend
 
@@ -402,6 +411,7 @@ def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 2) -> dict[str, Any]
     cores = backend.threads
     best = {1: 0.0, cores: 0.0}
     try:
+        _stack_rate(backend, rng, 0.0)
         for _ in range(rounds):
             for threads in best:
                 backend.threads = threads
