@@ -300,29 +300,42 @@ def test_mj_step_address_is_the_bindings_mj_step() -> None:
         np.testing.assert_array_equal(getattr(datas[0], field), getattr(datas[1], field))
 
 
-def _timer_callback() -> int | None:
-    """The address in MuJoCo's global ``mjcb_time`` (None when unset)."""
+def _timer_variable():
+    """MuJoCo's global ``mjcb_time`` (its ``value``: the callback's address, None when unset)."""
     import ctypes
 
-    return ctypes.c_void_p.in_dll(mj_step_call._mujoco_library(), "mjcb_time").value
+    return ctypes.c_void_p.in_dll(mj_step_call._mujoco_library(), "mjcb_time")
+
+
+def _timer_callback() -> int | None:
+    return _timer_variable().value
 
 
 def test_profiling_timer_is_off_inside_the_block_and_restored_after() -> None:
+    from numba import cfunc, types
+
     from maup_mj.vehicle import load_quadrotor_model
+
+    @cfunc(types.float64())
+    def constant_clock() -> float:
+        return 0.0
 
     model = load_quadrotor_model()
     data = mujoco.MjData(model)
-    before = _timer_callback()
-    assert before is not None  # the bindings installed their clock
-    with mj_step_call.profiling_timer_off():
-        with mj_step_call.profiling_timer_off():  # nested: the inner exit keeps it off
-            pass
-        assert _timer_callback() is None
+    bindings_clock = _timer_callback()
+    _timer_variable().value = constant_clock.address  # a known callback, whatever the version
+    try:
+        with mj_step_call.profiling_timer_off():
+            with mj_step_call.profiling_timer_off():  # nested: the inner exit keeps it off
+                pass
+            assert _timer_callback() is None
+            mujoco.mj_step(model, data, 20)
+        assert _timer_callback() == constant_clock.address
+    finally:
+        _timer_variable().value = bindings_clock
+    if bindings_clock is not None:  # the bindings' clock times the steps outside the block
         mujoco.mj_step(model, data, 20)
-        assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0.0
-    assert _timer_callback() == before
-    mujoco.mj_step(model, data, 20)
-    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0
+        assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0
 
 
 def test_the_slot_loop_flies_without_the_timer_and_the_timer_changes_nothing(
