@@ -74,6 +74,12 @@ def _mujoco_library() -> ctypes.CDLL:
         return ctypes.CDLL(paths[0])
 
 
+@functools.cache
+def timer_callback_variable() -> ctypes.c_void_p:
+    """MuJoCo's global ``mjcb_time``: its ``value`` is the callback's address (None: unset)."""
+    return ctypes.c_void_p.in_dll(_mujoco_library(), "mjcb_time")
+
+
 class _TimerSwitch:
     """The process-wide ``mjcb_time`` switch behind :func:`profiling_timer_off`."""
 
@@ -85,7 +91,7 @@ class _TimerSwitch:
     def enter(self) -> None:
         with self._lock:
             if self._users == 0:
-                variable = ctypes.c_void_p.in_dll(_mujoco_library(), "mjcb_time")
+                variable = timer_callback_variable()
                 self._saved = variable.value
                 variable.value = None
             self._users += 1
@@ -94,7 +100,7 @@ class _TimerSwitch:
         with self._lock:
             self._users -= 1
             if self._users == 0:
-                ctypes.c_void_p.in_dll(_mujoco_library(), "mjcb_time").value = self._saved
+                timer_callback_variable().value = self._saved
 
 
 _TIMER_SWITCH = _TimerSwitch()

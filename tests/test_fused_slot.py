@@ -300,11 +300,7 @@ def test_mj_step_address_is_the_bindings_mj_step() -> None:
         np.testing.assert_array_equal(getattr(datas[0], field), getattr(datas[1], field))
 
 
-def _timer_variable():
-    """MuJoCo's global ``mjcb_time`` (its ``value``: the callback's address, None when unset)."""
-    import ctypes
-
-    return ctypes.c_void_p.in_dll(mj_step_call._mujoco_library(), "mjcb_time")
+_timer_variable = mj_step_call.timer_callback_variable
 
 
 def _timer_callback() -> int | None:
@@ -363,5 +359,6 @@ def test_the_slot_loop_steps_mujoco_with_its_timer_off() -> None:
     backend.fly_slot(start[..., :2] + 5.0, np.ones((1, 1), bool))
     step_timer = backend.datas[0].timer[mujoco.mjtTimer.mjTIMER_STEP]
     steps, duration_s = step_timer.number, step_timer.duration
+    slot_steps = backend.physics_steps_per_control * backend.control_steps_per_slot
     backend.close()
-    assert steps == 2000 and duration_s == 0.0
+    assert steps == slot_steps and duration_s == 0.0

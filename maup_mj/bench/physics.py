@@ -45,6 +45,7 @@ compare rows only within one run.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -90,10 +91,9 @@ def _bare_rate(
     if not flight_options:
         for model in models:
             model.opt.disableflags &= ~backend.flight_disable_flags
+    timer = profiling_timer_off() if flight_options else contextlib.nullcontext()
     try:
-        if not flight_options:
-            return _step_rate(backend, seconds, from_state)
-        with profiling_timer_off():
+        with timer:
             return _step_rate(backend, seconds, from_state)
     finally:
         for model, flags in zip(models, saved, strict=True):
@@ -399,8 +399,7 @@ def bench_physics(
 def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 3) -> dict[str, Any]:
     """The stack on one thread and on all of them, alternating, at ``n_worlds`` x ``n_uavs``
     (default :data:`SCALING_CONFIG`); each figure is the best of ``rounds`` rounds of one
-    slot, after one unmeasured slot on every thread (it starts the worker threads, and
-    MuJoCo's and numba's first touch of each chunk's memory happens there)."""
+    slot, after one unmeasured slot on all of them (it starts the worker threads)."""
     # deferred: imports numba
     from maup_mj.mujoco_backend import MujocoBackend
 
