@@ -537,19 +537,19 @@ class MujocoBackend(PicklableBackend):
 
         A segment runs up to the next observer time (the whole slot without an observer);
         every chunk finishes the segment before the observer sees them, so the observer
-        finds all chunks at the same simulated time.
+        finds all chunks at the same simulated time. The last segment also runs the slot's
+        end-of-slot check and bookkeeping (no separate call per chunk).
         """
         total = self.physics_steps_per_control * self.control_steps_per_slot
         self._accounts.zero()
         timing = self._slot_timing(t0)
         begin = 0
         for end in segment_ends(total, observer_steps, self._physics_steps):
-            self._run_fused_segment(begin, end, False, timing, t0)
+            self._run_fused_segment(begin, end, end == total, timing, t0)
             self._physics_steps += end - begin
             begin = end
             if observer is not None and self._physics_steps % observer_steps == 0:
                 observer(self.time_s)
-        self._run_fused_segment(total, total, True, timing, t0)
         t_end = t0 + self.control_steps_per_slot * self.control_period_s
         check_warnings(self._chunks, t_end, t0, self.n_uavs)
         self._induced_guess[:] = self._compiled_power.induced_velocity_mps
