@@ -31,7 +31,10 @@ from maup_mj.params import MAUPConfig
 
 
 def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]) -> None:
-    figures = bench_physics(0.05, configs=((2, 1),), scaling=(3, 1), training_episodes=2)
+    # A minibatch of 8 is filled by the warm-up round, so the measured round learns: one
+    # update per environment step.
+    training = {"learning_rounds": 1, "worlds": 2, "slots": 20, "batch_size": 8}
+    figures = bench_physics(0.05, configs=((2, 1),), scaling=(3, 1), training=training)
     print_physics(figures)
     (row,) = figures["configs"]
     for key in ("bare_steps_per_s", "stack_steps_per_s", "bare_flight_options_steps_per_s",
@@ -40,15 +43,23 @@ def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]
                 "bare_with_motors_steps_per_s", "ratio_with_motors"):  # fmt: skip
         assert math.isfinite(row[key]) and row[key] > 0.0, key
     assert row["threads"] >= 1 and row["flight_disable_flags"] > 0
-    assert figures["training"]["episodes"] == 2 and figures["training"]["env_slots_per_s"] > 0
+    for key in ("training", "training_overlapped"):
+        entry = figures[key]
+        # One round of at most T = 20 steps, one update per step once the buffer holds 8.
+        assert entry["episodes"] == 2 and 1 <= entry["updates"] <= entry["steps"] <= 20, key
+        assert entry["slots_per_episode"] == 20 and 0.0 < entry["update_share"] < 1.0, key
+        for rate in ("env_slots_per_s", "updates_per_s", "episodes_per_hour",
+                     "learner_updates_per_s"):  # fmt: skip
+            assert math.isfinite(entry[rate]) and entry[rate] > 0.0, (key, rate)
+        assert entry["env_slots_per_s"] == pytest.approx(2 * entry["steps"] / entry["wall_s"])
     assert figures["training_overlapped"]["overlap_updates"] is True
-    assert figures["training_overlapped"]["env_slots_per_s"] > 0
     scaling = figures["scaling"]
     assert (scaling["worlds"], scaling["drones_per_world"]) == (3, 1)
     assert scaling["all_core_speedup"] > 0.0 and scaling["stack_steps_per_s"] > 0.0
     printed = capsys.readouterr().out
     assert "MJCF as written" in printed and "all cores at 3 x 1" in printed
     assert "(--overlap-updates)" in printed and "mj_step a no-op" in printed
+    assert "while learning" in printed and "updates/s" in printed
 
 
 def test_the_loop_alone_holds_the_drones_still_and_mujoco_is_given_back() -> None:
@@ -169,3 +180,12 @@ def test_bench_command_passes_seconds_and_target_options(
     assert capsys.readouterr().out == "fake table ['repeats', 'seconds', 'sweep']\n"
     assert main(["bench", "fake", "--seconds", "0"]) == 2
     assert "--seconds must be > 0" in capsys.readouterr().err
+
+
+def test_training_figure_refuses_a_run_that_never_learned() -> None:
+    from maup_mj.bench.physics import bench_training
+
+    with pytest.raises(RuntimeError, match="no update"):
+        bench_training(1, worlds=1, slots=2, batch_size=1000)
+    with pytest.raises(ValueError, match="learning_rounds"):
+        bench_training(0)

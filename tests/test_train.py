@@ -259,6 +259,9 @@ def test_train_smoke_writes_logs_and_checkpoints(trained: dict) -> None:
     with (out / "train.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert [(row["episode"], row["updates"]) for row in rows] == [("4", "0"), ("8", "10")]
+    # Every round logs its environment steps and the time its updates took.
+    assert 1 <= int(rows[0]["steps"]) <= 10 and int(rows[1]["steps"]) == 10
+    assert float(rows[0]["update_s"]) == 0.0 < float(rows[1]["update_s"])
     for key in ("energy_j", "ratio", "out_of_area"):
         assert float(rows[0][key]) >= 0.0 and float(rows[1][key]) >= 0.0, key
     assert float(rows[1]["ratio"]) > 0.0

@@ -6,6 +6,7 @@ the same rounds.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
@@ -57,6 +58,9 @@ class RoundStats:
         mean_slots: Mean episode duration per UAV [slots] (shorter if UAVs left the area).
         metrics: Mean of each learner metric over the round's updates.
         updates: Gradient updates performed.
+        steps: Environment steps (each flies all B worlds for one slot).
+        update_s: Wall time spent in gradient updates (minibatch sampling included) [s];
+            in the learner's thread with ``overlap_updates``, beside the physics.
     """
 
     energy_j: np.ndarray
@@ -66,6 +70,8 @@ class RoundStats:
     mean_slots: float
     metrics: dict[str, float] = field(default_factory=dict)
     updates: int = 0
+    steps: int = 0
+    update_s: float = 0.0
 
 
 def run_round(
@@ -130,6 +136,7 @@ def run_round(
             for metrics in updates.after_slot():
                 tally.add_update(metrics)
             obs, state = next_obs, next_state
+    tally.update_s = updates.elapsed_s
     return tally.stats(env.n_worlds * env.n_uavs)
 
 
@@ -151,6 +158,8 @@ class _Updates:
         self.batch_size, self.per_slot = batch_size, per_slot
         self._pool: ThreadPoolExecutor | None = None
         self._done: list[dict[str, float]] = []
+        self.elapsed_s = 0.0
+        """Wall time spent sampling minibatches and updating so far [s]."""
 
     @contextmanager
     def overlapping(self, overlap: bool) -> Iterator[None]:
@@ -168,8 +177,10 @@ class _Updates:
         """``step()``; overlapped, this slot's updates run meanwhile (both finish first)."""
         if self._pool is None:
             return step()
+        started = time.perf_counter()
         batches = self._batches()
-        pending = self._pool.submit(lambda: [self.learner.update(b) for b in batches])
+        self.elapsed_s += time.perf_counter() - started
+        pending = self._pool.submit(self._update, batches)
         try:
             return step()
         finally:
@@ -180,7 +191,17 @@ class _Updates:
         if self._pool is not None:
             done, self._done = self._done, []
             return done
-        return [self.learner.update(batch) for batch in self._batches()]
+        started = time.perf_counter()
+        batches = self._batches()
+        self.elapsed_s += time.perf_counter() - started
+        return self._update(batches)
+
+    def _update(self, batches: list[Any]) -> list[dict[str, float]]:
+        """One update per minibatch, timed into :attr:`elapsed_s`; their metrics."""
+        started = time.perf_counter()
+        metrics = [self.learner.update(batch) for batch in batches]
+        self.elapsed_s += time.perf_counter() - started
+        return metrics
 
     def _batches(self) -> list[Any]:
         """This slot's minibatches: ``per_slot`` of them once the buffer holds a batch."""
@@ -201,9 +222,12 @@ class _RoundTally:
     metric_sums: dict[str, float] = field(default_factory=dict)
     metric_counts: dict[str, int] = field(default_factory=dict)
     updates: int = 0
+    steps: int = 0
+    update_s: float = 0.0
 
     def add_slot(self, info: dict[str, Any], reward: np.ndarray, active: np.ndarray) -> None:
         """Add one environment step: its energy, rewards, distances and departures."""
+        self.steps += 1
         self.energy_j += info["energy_j"].sum(axis=1)
         self.returns += np.where(active, reward, 0.0)
         self.distance_m += float(info["distance_m"][active].sum())
@@ -229,6 +253,8 @@ class _RoundTally:
                 key: self.metric_sums[key] / self.metric_counts[key] for key in self.metric_sums
             },
             updates=self.updates,
+            steps=self.steps,
+            update_s=self.update_s,
         )
 
 

@@ -94,6 +94,8 @@ def round_row(
         "round": round_number,
         "updates": updates,
         "wall_s": round(wall_s, 3),
+        "steps": stats.steps,
+        "update_s": round(stats.update_s, 6),
         "noise_std": round(noise_std, 5),
         "energy_j": float(stats.energy_j.mean()),
         "ratio": float(stats.energy_j.mean() / bound_j),
