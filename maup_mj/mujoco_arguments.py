@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -112,6 +113,32 @@ def default_threads() -> int:
     if not text.isdigit() or int(text) < 1:
         raise ValueError(f"{PHYSICS_THREADS_VARIABLE} = {text!r} must be an integer >= 1")
     return min(available_cores(), int(text))
+
+
+@contextmanager
+def physics_threads_cap(threads: int | None) -> Iterator[None]:
+    """Cap the default physics threads at ``threads`` inside the block (None: no change).
+
+    For commands that build many backends without a ``threads`` argument (``maup-mj
+    validate-energy``): it sets ``$MAUP_MJ_PHYSICS_THREADS`` for the block and restores it.
+
+    Raises:
+        ValueError: If ``threads`` is not an integer >= 1.
+    """
+    if threads is None:
+        yield
+        return
+    if not _is_count(threads):
+        raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
+    before = os.environ.get(PHYSICS_THREADS_VARIABLE)
+    os.environ[PHYSICS_THREADS_VARIABLE] = str(int(threads))
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ[PHYSICS_THREADS_VARIABLE]
+        else:
+            os.environ[PHYSICS_THREADS_VARIABLE] = before
 
 
 def resolved_threads(threads: object) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -459,6 +460,30 @@ def test_the_default_threads_respect_the_physics_threads_variable(monkeypatch) -
         monkeypatch.setenv(PHYSICS_THREADS_VARIABLE, bad)
         with pytest.raises(ValueError, match=f"{PHYSICS_THREADS_VARIABLE} = '{bad}' must be"):
             default_threads()
+
+
+def test_the_threads_cap_holds_inside_its_block_and_is_undone_after(monkeypatch) -> None:
+    from maup_mj.mujoco_arguments import (
+        PHYSICS_THREADS_VARIABLE,
+        available_cores,
+        default_threads,
+        physics_threads_cap,
+    )
+
+    monkeypatch.delenv(PHYSICS_THREADS_VARIABLE, raising=False)
+    with physics_threads_cap(1):
+        assert default_threads() == 1 and _Backend(TWO_UAVS, 1).threads == 1
+    assert PHYSICS_THREADS_VARIABLE not in os.environ
+    monkeypatch.setenv(PHYSICS_THREADS_VARIABLE, "3")
+    with physics_threads_cap(None):
+        assert os.environ[PHYSICS_THREADS_VARIABLE] == "3"
+    with physics_threads_cap(1):
+        assert default_threads() == 1
+    assert os.environ[PHYSICS_THREADS_VARIABLE] == "3"
+    assert default_threads() == min(3, available_cores())
+    with pytest.raises(ValueError, match="threads must be an int >= 1"), physics_threads_cap(0):
+        pass
+    assert os.environ[PHYSICS_THREADS_VARIABLE] == "3"
 
 
 def test_one_world_is_split_over_the_threads_by_default() -> None:

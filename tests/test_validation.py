@@ -8,6 +8,7 @@ import argparse
 import csv
 import json
 import math
+import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -233,6 +234,24 @@ def test_unknown_sensitivity_variant_raises() -> None:
 
 
 # ------------------------------------------------------------------------- the command
+
+
+def test_threads_option_caps_the_physics_threads_of_the_whole_command(monkeypatch) -> None:
+    from maup_mj.mujoco_arguments import PHYSICS_THREADS_VARIABLE, default_threads
+    from maup_mj.validation import command
+
+    monkeypatch.delenv(PHYSICS_THREADS_VARIABLE, raising=False)
+    seen: list[int] = []
+    monkeypatch.setattr(command, "_validate_energy", lambda args: seen.append(default_threads()))
+    parser = argparse.ArgumentParser(prog="maup-mj")
+    add_validate_energy_command(parser.add_subparsers())
+    args = parser.parse_args(["validate-energy", "--quick", "--threads", "1"])
+    command.run_validate_energy(args)
+    assert seen == [1] and PHYSICS_THREADS_VARIABLE not in os.environ
+    args = parser.parse_args(["validate-energy", "--threads", "0"])
+    with pytest.raises(ValueError, match="threads must be an int >= 1"):
+        command.run_validate_energy(args)
+    assert seen == [1]  # nothing ran
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ from pathlib import Path
 from maup_mj import atomic
 from maup_mj.cli_common import print_json
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
+from maup_mj.mujoco_arguments import physics_threads_cap
 from maup_mj.params import FITTED_POWER_FILE, POWER_SETS
 from maup_mj.surrogate import calibration_path
 from maup_mj.validation import ladder as ladder_module
@@ -70,6 +71,13 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="do not write the packaged coefficient file (only the copy under --out)",
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="at most this many physics threads per backend (default: the cores available, "
+        "capped by $MAUP_MJ_PHYSICS_THREADS; results do not depend on it)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     parser.add_argument(
         "--json",
@@ -89,6 +97,12 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
 
 def run_validate_energy(args: argparse.Namespace) -> int:
     """Handler of ``maup-mj validate-energy``: 0 if the pipeline checks pass, 1 otherwise."""
+    with physics_threads_cap(args.threads):
+        return _validate_energy(args)
+
+
+def _validate_energy(args: argparse.Namespace) -> int:
+    """:func:`run_validate_energy` under its thread cap."""
     # deferred: imports mujoco
     from maup_mj.validation.pipeline import run_validation
     from maup_mj.validation.settings import ValidationSettings
