@@ -177,10 +177,7 @@ class _Updates:
         """``step()``; overlapped, this slot's updates run meanwhile (both finish first)."""
         if self._pool is None:
             return step()
-        started = time.perf_counter()
-        batches = self._batches()
-        self.elapsed_s += time.perf_counter() - started
-        pending = self._pool.submit(self._update, batches)
+        pending = self._pool.submit(self._update, self._batches())
         try:
             return step()
         finally:
@@ -191,13 +188,12 @@ class _Updates:
         if self._pool is not None:
             done, self._done = self._done, []
             return done
-        started = time.perf_counter()
-        batches = self._batches()
-        self.elapsed_s += time.perf_counter() - started
-        return self._update(batches)
+        return self._update(self._batches())
 
     def _update(self, batches: list[Any]) -> list[dict[str, float]]:
         """One update per minibatch, timed into :attr:`elapsed_s`; their metrics."""
+        if not batches:
+            return []
         started = time.perf_counter()
         metrics = [self.learner.update(batch) for batch in batches]
         self.elapsed_s += time.perf_counter() - started
@@ -205,9 +201,12 @@ class _Updates:
 
     def _batches(self) -> list[Any]:
         """This slot's minibatches: ``per_slot`` of them once the buffer holds a batch."""
-        if len(self.buffer) < self.batch_size:
+        if self.per_slot == 0 or len(self.buffer) < self.batch_size:
             return []
-        return [self.buffer.sample(self.batch_size) for _ in range(self.per_slot)]
+        started = time.perf_counter()
+        batches = [self.buffer.sample(self.batch_size) for _ in range(self.per_slot)]
+        self.elapsed_s += time.perf_counter() - started
+        return batches
 
 
 @dataclass
