@@ -129,7 +129,7 @@ def physics_threads_cap(threads: int | None) -> Iterator[None]:
         yield
         return
     if not _is_count(threads):
-        raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
+        raise ValueError(f"threads must be an int >= 1, got {threads!r}")
     before = os.environ.get(PHYSICS_THREADS_VARIABLE)
     os.environ[PHYSICS_THREADS_VARIABLE] = str(int(threads))
     try:
