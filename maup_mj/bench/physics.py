@@ -37,7 +37,8 @@ run and on the same models:
   cost in mid-hop states against the equilibrium.
 
 All are in drone-physics-steps per second (drones x 500 Hz steps per wall second). Each
-figure is the best of several short rounds, alternating bare and stack, because the machine is
+figure is the best of several short rounds, each round measuring every figure of the
+configuration in turn (one thread and all of them, bare and stack), because the machine is
 shared and interference only ever slows a round down. Single runs scatter (another process
 taking the core during one round of a figure), so compare medians of several runs, and
 compare rows only within one run.
@@ -278,7 +279,9 @@ def _measure_layouts(
     per_round = seconds / _ROUNDS
     cores = backend.threads
     best: dict[str, float] = {}
-    # Single-thread figures of the same backend, measured in the same run.
+    # Every round measures every figure, the single-thread ones (same backend) included, so
+    # that a burst of load elsewhere on the machine hits all of them and the ratios between
+    # figures hold; each figure keeps its best round.
     for _ in range(_ROUNDS):
         backend.threads = 1
         bare = _bare_rate(backend, per_round)
@@ -286,10 +289,7 @@ def _measure_layouts(
         best["single_bare"] = max(best.get("single_bare", 0.0), bare)
         best["single_stack"] = max(best.get("single_stack", 0.0), stack)
         best["single_loop"] = max(best.get("single_loop", 0.0), _loop_rate(backend, rng, per_round))
-    backend.threads = cores
-    # Rounds alternate between the figures so that a burst of load elsewhere on the machine
-    # hits all of them; each figure keeps its best round.
-    for _ in range(_ROUNDS):
+        backend.threads = cores
         for suffix, candidate in layouts.items():
             bare = _bare_rate(candidate, per_round)
             stack, sim_per_wall = _stack_rate(candidate, rng, per_round)
