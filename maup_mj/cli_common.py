@@ -143,7 +143,7 @@ def add_physics_arguments(parser: argparse.ArgumentParser, *, threads: bool = Tr
         return
     parser.add_argument(
         "--threads",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="MuJoCo backend: threads stepping the physics chunks in parallel (default: the "
         "cores available to the process; results do not depend on it)",
@@ -161,5 +161,6 @@ def physics_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (the parser rejects anything else with a clear error)."""
     return _integer_at_least(text, 1)

@@ -248,10 +248,9 @@ def test_threads_option_caps_the_physics_threads_of_the_whole_command(monkeypatc
     args = parser.parse_args(["validate-energy", "--quick", "--threads", "1"])
     command.run_validate_energy(args)
     assert seen == [1] and PHYSICS_THREADS_VARIABLE not in os.environ
-    args = parser.parse_args(["validate-energy", "--threads", "0"])
-    with pytest.raises(ValueError, match="threads must be an int >= 1"):
-        command.run_validate_energy(args)
-    assert seen == [1]  # nothing ran
+    with pytest.raises(SystemExit):  # the parser refuses it, before anything runs
+        parser.parse_args(["validate-energy", "--threads", "0"])
+    assert seen == [1]
 
 
 @pytest.fixture(scope="module")

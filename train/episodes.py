@@ -136,8 +136,7 @@ def run_round(
             for metrics in updates.after_slot():
                 tally.add_update(metrics)
             obs, state = next_obs, next_state
-    tally.update_s = updates.elapsed_s
-    return tally.stats(env.n_worlds * env.n_uavs)
+    return tally.stats(env.n_worlds * env.n_uavs, updates.elapsed_s)
 
 
 class _Updates:
@@ -222,7 +221,6 @@ class _RoundTally:
     metric_counts: dict[str, int] = field(default_factory=dict)
     updates: int = 0
     steps: int = 0
-    update_s: float = 0.0
 
     def add_slot(self, info: dict[str, Any], reward: np.ndarray, active: np.ndarray) -> None:
         """Add one environment step: its energy, rewards, distances and departures."""
@@ -240,8 +238,9 @@ class _RoundTally:
             self.metric_counts[key] = self.metric_counts.get(key, 0) + 1
         self.updates += 1
 
-    def stats(self, uav_episodes: int) -> RoundStats:
-        """The round's statistics; ``uav_episodes`` = worlds x UAVs."""
+    def stats(self, uav_episodes: int, update_s: float) -> RoundStats:
+        """The round's statistics; ``uav_episodes`` = worlds x UAVs, ``update_s`` the time
+        its updates took [s]."""
         return RoundStats(
             energy_j=self.energy_j,
             returns=self.returns,
@@ -253,7 +252,7 @@ class _RoundTally:
             },
             updates=self.updates,
             steps=self.steps,
-            update_s=self.update_s,
+            update_s=update_s,
         )
 
 

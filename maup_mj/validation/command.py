@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from maup_mj import atomic
-from maup_mj.cli_common import print_json
+from maup_mj.cli_common import positive_int, print_json
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
 from maup_mj.mujoco_arguments import physics_threads_cap
 from maup_mj.params import FITTED_POWER_FILE, POWER_SETS
@@ -73,7 +73,7 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--threads",
-        type=int,
+        type=positive_int,
         default=None,
         help="at most this many physics threads per backend (default: the cores available, "
         "capped by $MAUP_MJ_PHYSICS_THREADS; results do not depend on it)",
