@@ -202,7 +202,8 @@ def test_render_command_flies_the_rotor_model_and_waypoint_mode_asked_for(
     assert summary["rotor_model"] == "momentum-constant-speed"
     assert summary["waypoint_mode"] == "through"
     # Evidence that the option reached the physics: hovering for the 1 s slot on the
-    # constant-speed momentum model costs P0 + Pi per UAV (the bemt default costs more).
+    # constant-speed momentum model costs P0 + Pi per UAV, by that model's construction (the
+    # bemt default hovers this vehicle on less, about 149 W against 247 W).
     hover_power_w = MAUPConfig().power.hover_power_w
     np.testing.assert_allclose(summary["energy_per_uav_j"], hover_power_w * 1.0, rtol=0.01)
 
