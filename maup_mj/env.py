@@ -17,7 +17,7 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
 from maup_mj.actions import ACTION_DIM
-from maup_mj.env_render import make_frame_renderer
+from maup_mj.env_render import RendersWorld
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
@@ -43,7 +43,7 @@ def check_render_mode(render_mode: str | None) -> str | None:
     return render_mode
 
 
-class MAUPParallelEnv(ParallelEnv):
+class MAUPParallelEnv(RendersWorld, ParallelEnv):
     """M UAVs (agents ``uav_0`` ... ``uav_{M-1}``) monitoring a square area, one slot per step.
 
     Observations, action mapping and rewards are documented in :mod:`maup_mj.task` and
@@ -119,7 +119,6 @@ class MAUPParallelEnv(ParallelEnv):
         }
         self._state = np.zeros(self.state_space.shape, dtype=np.float32)
         self._left = np.zeros(self.world.n_uavs, dtype=bool)
-        self._renderer: Any = None
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[agent]
@@ -217,29 +216,8 @@ class MAUPParallelEnv(ParallelEnv):
             self.agents = []
         return obs, rewards, terms, truncs, infos
 
-    def __getstate__(self) -> dict[str, Any]:
-        # Pickling and deep copies (SuperSuit's concat_vec_envs_v1) leave the renderer out:
-        # its GL context or figure is rebuilt by the next render().
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
-
     def state(self) -> np.ndarray:
         return self._state.copy()
-
-    def render(self) -> np.ndarray | None:
-        """The current frame, (H, W, 3) uint8, or None when ``render_mode`` is None."""
-        if self.render_mode is None:
-            return None
-        if self._renderer is None:
-            self._renderer = make_frame_renderer(self.world)
-        return self._renderer.render()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        self.world.close()
 
 
 def _agent_action(agent: str, action: Any) -> np.ndarray:

@@ -52,6 +52,41 @@ def make_frame_renderer(world: BatchedMAUPEnv) -> FrameRenderer:
     return KinematicFrameRenderer(world)
 
 
+class RendersWorld:
+    """``render()`` and ``close()`` of an environment view over one task world.
+
+    Mixed into the PettingZoo and Gymnasium views (listed before their base class, whose
+    ``render`` it replaces). The view sets ``world`` and ``render_mode``; the renderer is
+    built on the first ``render()``.
+    """
+
+    world: BatchedMAUPEnv
+    render_mode: str | None
+    _renderer: FrameRenderer | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Pickling and deep copies (SuperSuit's concat_vec_envs_v1) leave the renderer out:
+        # its GL context or figure is rebuilt by the next render().
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    def render(self) -> np.ndarray | None:
+        """The current frame, (H, W, 3) uint8, or None when ``render_mode`` is None."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            self._renderer = make_frame_renderer(self.world)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Release the renderer, if any, and the world's backend."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self.world.close()
+
+
 class MujocoFrameRenderer(FrameRenderer):
     """The video's camera grid of world 0 (see the module docstring).
 

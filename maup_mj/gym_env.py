@@ -19,12 +19,12 @@ from gymnasium import spaces
 
 from maup_mj import register_envs
 from maup_mj.env import RENDER_FPS, RENDER_MODES, check_render_mode
-from maup_mj.env_render import make_frame_renderer
+from maup_mj.env_render import RendersWorld
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
 
-class MAUPJointEnv(gym.Env):
+class MAUPJointEnv(RendersWorld, gym.Env):
     """Joint MAUP environment: observation = concatenated agent observations (M * obs_dim),
     action = concatenated agent actions (M * 3), reward = sum over UAVs. The episode
     terminates when every UAV has left the area and truncates after T slots. Actions of
@@ -61,7 +61,6 @@ class MAUPJointEnv(gym.Env):
         self.action_space = spaces.Box(
             -1.0, 1.0, shape=(m * self.world.action_dim,), dtype=np.float32
         )
-        self._renderer: Any = None
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -116,27 +115,6 @@ class MAUPJointEnv(gym.Env):
             bool(truncated.any()),
             info_out,
         )
-
-    def __getstate__(self) -> dict[str, Any]:
-        # Pickling and deep copies (SuperSuit's concat_vec_envs_v1) leave the renderer out:
-        # its GL context or figure is rebuilt by the next render().
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
-
-    def render(self) -> np.ndarray | None:
-        """The current frame, (H, W, 3) uint8, or None when ``render_mode`` is None."""
-        if self.render_mode is None:
-            return None
-        if self._renderer is None:
-            self._renderer = make_frame_renderer(self.world)
-        return self._renderer.render()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        self.world.close()
 
 
 __all__ = ["MAUPJointEnv", "register_envs"]
