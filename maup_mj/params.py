@@ -379,9 +379,11 @@ class RewardParams:
     """Scaling of eq. 13's reward r = 1 / E_j(t).
 
     The scaled energy reward is ``reference_energy_j / E_j(t)``: a positive constant times
-    1/E, so the ordering of rewards is exactly the paper's, while a hovering UAV earns 1.0
-    per slot. ``reference_energy_j = None`` uses the hover slot energy P(0) tau of the
-    scenario; ``1.0`` gives the paper's unscaled 1/E.
+    1/E, so the ordering of rewards is exactly the paper's. ``reference_energy_j = None``
+    uses eq. 4's hover slot energy P(0) tau of the scenario's power set, so that a UAV
+    hovering on the kinematic backend earns 1.0 per slot (on MuJoCo a hover earns
+    P(0) tau over the measured hover energy: about 1.66 on the default bemt vehicle);
+    ``1.0`` gives the paper's unscaled 1/E.
 
     Attributes:
         reference_energy_j: Energy that maps to a reward of 1.0 [J], or None (hover slot).

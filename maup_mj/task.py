@@ -23,9 +23,11 @@ positions, the active flags, the time fraction and (MuJoCo) all velocities.
 
 Reward of UAV j in slot t (eq. 13): ``out_of_area_penalty`` (P1) if the UAV leaves the
 area, else ``reference_energy / E_j(t)``, a positive multiple of the paper's 1/E so the
-ordering is unchanged; by default the reference is the hover slot energy P(0) tau, so
-hovering earns exactly 1.0. Both terms are in the info (``reward_energy``,
-``reward_boundary``) and sum to the reward.
+ordering is unchanged; by default the reference is eq. 4's hover slot energy P(0) tau of
+the power set, so on the kinematic backend hovering earns exactly 1.0. On MuJoCo the energy
+is measured, so a hover earns P(0) tau / E_hover: about 1.66 with the default bemt vehicle,
+which hovers on 149 W of battery power against the paper's P(0) = 247 W. Both terms are
+in the info (``reward_energy``, ``reward_boundary``) and sum to the reward.
 
 Distances beyond what the UAV can fly in one slot (V tau, when V tau < d_max) are
 shortened to V tau.

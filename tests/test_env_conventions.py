@@ -17,7 +17,9 @@ from helpers import small_config
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import maup_mj
+from maup_mj.actions import encode_actions
 from maup_mj.env import MAUPParallelEnv
+from maup_mj.task import BatchedMAUPEnv
 from maup_mj.vector_env import MAUPVectorEnv
 
 N_SLOTS = 6
@@ -384,3 +386,18 @@ def test_mujoco_render_is_the_same_when_the_world_is_split_over_models(gl_backen
         frames.append(env.render())
         env.close()
     np.testing.assert_array_equal(frames[0], frames[1])
+
+
+# ---------------------------------------------------------------------------------- reward
+def test_mujoco_hover_reward_is_the_paper_hover_energy_over_the_measured_one():
+    """On physics the reward's reference stays eq. 4's P(0) tau while the energy is measured:
+    the default vehicle hovers on less than P(0), so a hover earns more than 1.0."""
+    config = small_config(N_SLOTS)
+    env = BatchedMAUPEnv(config, backend="mujoco")
+    env.reset(seed=0)
+    hover = encode_actions(np.zeros((1, 2)), np.zeros((1, 2)), config.scenario.max_distance_m)
+    _, _, reward, _, _, info = env.step(hover)
+    hover_slot_j = config.power.hover_power_w * config.scenario.slot_s
+    np.testing.assert_allclose(reward, hover_slot_j / info["energy_j"])
+    assert np.all(reward > 1.5), reward
+    env.close()

@@ -318,7 +318,7 @@ def test_results_csv_has_one_row_per_trial(tiny_local: tuple[Path, list], tmp_pa
         assert float(row["peak_rss_mib"]) > 0.0
 
 
-@pytest.mark.skipif(not HAVE_RAY, reason='Ray is not installed: pip install "maup-mj[distributed]"')
+@pytest.mark.skipif(not HAVE_RAY, reason='Ray is not installed: pip install -e ".[distributed]"')
 def test_tiny_sweep_on_ray_matches_the_local_executor(
     tiny_local: tuple[Path, list], tmp_path: Path
 ) -> None:
@@ -340,7 +340,7 @@ def test_tiny_sweep_on_ray_matches_the_local_executor(
 
 def test_ray_executor_without_ray_tells_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail
-    with pytest.raises(MissingExtraError, match=r"pip install \"maup-mj\[distributed\]\""):
+    with pytest.raises(MissingExtraError, match=r"pip install -e \"\.\[distributed\]\""):
         import_ray()
     trial = make_trial("eval", {"seed": 0, **SMALL_EVAL})
     with pytest.raises(MissingExtraError, match="distributed"):

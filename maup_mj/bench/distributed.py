@@ -103,7 +103,7 @@ def print_distributed(figures: dict[str, Any]) -> None:
         print(_executor_line(executor, measured))
     if "ray" not in runs:
         installed = "ray" in available_executors()
-        reason = "" if installed else ' (Ray is not installed: pip install "maup-mj[distributed]")'
+        reason = "" if installed else ' (Ray is not installed: pip install -e ".[distributed]")'
         print(f"  ray: not measured{reason}")
     reference = next(iter(runs.values()))[0]["metrics"]
     same = all(run["metrics"] == reference for measured in runs.values() for run in measured)

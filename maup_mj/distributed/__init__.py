@@ -11,7 +11,7 @@ Public API (imported lazily, so that ``import maup_mj.distributed`` stays light)
 * :func:`add_sweep_command` (``sweep``): the ``maup-mj sweep`` subcommand;
   :func:`add_executor_arguments`: its --executor / --address / --max-concurrent / --retries.
 
-Ray is optional (``pip install "maup-mj[distributed]"``) and imported only by the ray
+Ray is optional (``pip install -e ".[distributed]"``) and imported only by the ray
 executor.
 """
 

@@ -51,7 +51,7 @@ EXECUTORS = ("local", "ray")
 """Names accepted by ``run_trials(executor=...)`` and ``--executor``."""
 RESULT_FILE = "result.json"
 FAILURE_FILE = "failure.json"
-DISTRIBUTED_EXTRA = 'pip install "maup-mj[distributed]"'
+DISTRIBUTED_EXTRA = 'pip install -e ".[distributed]"'
 
 
 class MissingExtraError(ValueError):

@@ -95,7 +95,7 @@ def read_sweep_file(path: str | Path) -> dict[str, Any]:
         except ImportError:
             raise ValueError(
                 f"sweep file {str(path)!r}: YAML needs PyYAML: pip install pyyaml "
-                '(or pip install "maup-mj[distributed]"), or write the sweep in TOML'
+                '(or pip install -e ".[distributed]"), or write the sweep in TOML'
             ) from None
         try:
             data = yaml.safe_load(text)
@@ -293,7 +293,7 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
         choices=list(EXECUTORS),
         default="local",
         help="'local': process pool on this machine; 'ray': Ray tasks on a local Ray instance "
-        'or the cluster at --address (needs pip install "maup-mj[distributed]") (default %(default)s)',
+        'or the cluster at --address (needs pip install -e ".[distributed]") (default %(default)s)',
     )
     parser.add_argument(
         "--address",

@@ -448,7 +448,7 @@ def independent_checks() -> list[dict[str, Any]]:
             *checks,
             {
                 "name": "BEMT vs dynbem",
-                "source": "dynbem (PyPI), not installed: pip install 'maup-mj[validation]'",
+                "source": "dynbem (PyPI), not installed: pip install -e '.[validation]'",
                 "quantity": "thrust and torque",
                 "max_error_pct": None,
                 "tolerance_pct": 5.0,
