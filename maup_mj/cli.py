@@ -12,7 +12,7 @@ import errno
 import importlib
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from maup_mj import evaluation
 from maup_mj.cli_common import (
@@ -105,15 +105,44 @@ def _run_eval(args: argparse.Namespace) -> int:
 
 
 def _print_table(rows: Sequence[dict]) -> None:
-    header = f"{'policy':<12}{'backend':<11}{'V m/s':>7}{'UAVs':>6}{'energy kJ':>12}{'bound kJ':>11}{'ratio':>9}{'left':>6}"
+    """The evaluation summary as a text table: energies in kJ, ratios to eq. 5's lower bound
+    and, on MuJoCo, to the physics bound (the columns fit the longest entry)."""
+    columns: list[tuple[str, Callable[[dict], str]]] = [
+        ("policy", lambda r: r["policy"]),
+        ("backend", lambda r: r["backend"]),
+        ("V m/s", lambda r: f"{r['settings']['scenario']['speed_mps']:.1f}"),
+        ("UAVs", lambda r: f"{r['settings']['scenario']['n_uavs']:d}"),
+        ("energy kJ", lambda r: f"{r['energy_j'] / 1e3:.3f}"),
+        ("eq. 5 bound kJ", lambda r: f"{r['bound_j'] / 1e3:.3f}"),
+        ("ratio", lambda r: f"{r['ratio']:.4f}"),
+    ]
+    if any("physics_bound_j" in r for r in rows):
+        columns += [
+            ("physics bound kJ", lambda r: _optional(r, "physics_bound_j", 1e-3, ".3f")),
+            ("physics ratio", lambda r: _optional(r, "physics_ratio", 1.0, ".4f")),
+        ]
+    columns.append(("left", lambda r: f"{r['out_of_area']:d}"))
+    cells = [[cell(r) for _, cell in columns] for r in rows]
+    widths = [
+        max(len(name), *(len(row[k]) for row in cells)) for k, (name, _) in enumerate(columns)
+    ]
+    header = "  ".join(
+        name.ljust(w) if k < 2 else name.rjust(w)
+        for k, ((name, _), w) in enumerate(zip(columns, widths, strict=True))
+    )
     print(header)
     print("-" * len(header))
-    for r in rows:
-        scenario = r["settings"]["scenario"]
+    for row in cells:
         print(
-            f"{r['policy']:<12}{r['backend']:<11}{scenario['speed_mps']:>7.1f}{scenario['n_uavs']:>6d}"
-            f"{r['energy_j'] / 1e3:>12.3f}{r['bound_j'] / 1e3:>11.3f}{r['ratio']:>9.4f}{r['out_of_area']:>6d}"
+            "  ".join(
+                v.ljust(w) if k < 2 else v.rjust(w)
+                for k, (v, w) in enumerate(zip(row, widths, strict=True))
+            )
         )
+
+
+def _optional(row: dict, key: str, scale: float, spec: str) -> str:
+    return format(row[key] * scale, spec) if key in row else "-"
 
 
 def build_parser() -> argparse.ArgumentParser:

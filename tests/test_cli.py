@@ -121,3 +121,20 @@ def test_option_field_of_an_unsupported_type_is_refused():
 
     with pytest.raises(TypeError, match=r"Unsupported\.gain"):
         add_option_arguments(argparse.ArgumentParser(), Unsupported)
+
+
+def test_eval_table_names_both_bounds_on_mujoco_and_fits_long_policy_names(capsys):
+    assert main(["eval", "--policy", "physics-oracle", "--backend", "mujoco", "--episodes", "1",
+                 "--slots", "2"]) == 0  # fmt: skip
+    header, rule, row = capsys.readouterr().out.strip().splitlines()
+    assert "eq. 5 bound kJ" in header and "physics ratio" in header
+    assert len(rule) == len(header) and row.startswith("physics-oracle  mujoco")
+    physics_ratio = float(row.split()[-2])
+    assert physics_ratio == pytest.approx(1.0, abs=1e-3)  # the physics oracle is the bound
+
+
+def test_eval_table_on_the_kinematic_model_has_no_physics_columns(capsys):
+    assert main(["eval", "--policy", "hover", "--episodes", "1", "--slots", "2"]) == 0
+    header, _, row = capsys.readouterr().out.strip().splitlines()
+    assert "physics" not in header
+    assert row.split()[0] == "hover"
