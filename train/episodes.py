@@ -6,6 +6,7 @@ the same rounds.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -291,7 +292,13 @@ def evaluation_record(result: dict[str, Any], episodes: int) -> dict[str, Any]:
 
 def improves_on(record: dict[str, Any], best: dict[str, Any] | None) -> bool:
     """Whether an evaluation beats the best so far: fewer UAVs out of the area first, then
-    the lower energy ratio."""
+    more slots flown (among policies that lose UAVs, leaving early spends less energy, so
+    the ratio alone would favour it), then the lower energy ratio."""
     if best is None:
         return True
-    return (record["out_of_area"], record["ratio"]) < (best["out_of_area"], best["ratio"])
+    return _rank(record) < _rank(best)
+
+
+def _rank(record: dict[str, Any]) -> tuple[float, float, float]:
+    # A best stored before slots_flown was logged ranks as if it had flown every slot.
+    return (record["out_of_area"], -record.get("slots_flown", math.inf), record["ratio"])

@@ -6,6 +6,7 @@ continuation bit-exact.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -65,7 +66,8 @@ def resumed_args(args: Args, stored: dict[str, Any], explicit: set[str]) -> Args
                 f"{stored[name]!r}; a resumed run keeps its options: drop {flag}, or start a "
                 "new run (--overwrite or another --out)"
             )
-    taken = {"out", "resume"} | (explicit & set(RESUME_OVERRIDES))
+    # --overwrite started the stored run; it has no meaning for the resumed one.
+    taken = {"out", "resume", "overwrite"} | (explicit & set(RESUME_OVERRIDES))
     return replace(Args(**stored), **{k: getattr(args, k) for k in taken})
 
 
@@ -135,7 +137,8 @@ def restore(
     """
     progress = resumed["progress"]
     done = int(progress["episodes"])
-    if args.episodes < done:
+    rounds = int(progress["rounds"])
+    if math.ceil(args.episodes / args.n_worlds) < rounds:
         raise ValueError(
             f"--episodes {args.episodes} is fewer than the {done} episodes this run has "
             "already trained; give a larger --episodes (or none: the stored target "
@@ -147,7 +150,7 @@ def restore(
     if args.save_replay:
         _restore_replay(last_path, buffer, progress.get("replay_round_id"))
     return ResumePoint(
-        rounds=int(progress["rounds"]),
+        rounds=rounds,
         best=progress.get("best"),
         run_id=progress.get("run_id", run_id),
         wall_s=float(progress.get("wall_s", 0.0)),

@@ -33,11 +33,13 @@ not, and ``checkpoints/best.pt`` keeps the best evaluation of every run.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import random
 import secrets
 import shlex
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -113,7 +115,8 @@ def seed_everything(seed: int, torch_threads: int) -> np.random.Generator:
 
 
 def _prepare_out(out: Path, args: Args) -> None:
-    """Create ``out``; refuse an existing run unless resuming; clear it for --overwrite.
+    """Create ``out``; refuse an existing run unless resuming or overwriting (the old run is
+    deleted later, by :func:`_clear_previous_run`, once the new one has started).
 
     Raises:
         ValueError: ``out`` holds a run and neither --resume nor --overwrite was given.
@@ -127,11 +130,14 @@ def _prepare_out(out: Path, args: Args) -> None:
         )
     ensure_folder(out, option="--out")
     ensure_folder(out / "checkpoints", option="--out")
-    if args.overwrite:
-        for name in existing:
-            (out / name).unlink()
-        if (out / "tensorboard").is_dir():
-            shutil.rmtree(out / "tensorboard")
+
+
+def _clear_previous_run(out: Path) -> None:
+    """Delete the run files and tensorboard/ of the run ``--overwrite`` replaces."""
+    for name in RUN_FILES:
+        (out / name).unlink(missing_ok=True)
+    if (out / "tensorboard").is_dir():
+        shutil.rmtree(out / "tensorboard")
 
 
 # --------------------------------------------------------------------- one training run
@@ -153,7 +159,7 @@ class _Run:
     completed: int
     """Rounds completed (a resumed run starts with the stored count)."""
     best: dict[str, Any] | None
-    """Best evaluation so far (fewest UAVs out of the area, then lowest ratio)."""
+    """Best evaluation so far (:func:`~maup_mj.train.episodes.improves_on`)."""
     wall_before: float
     """Training time of earlier sessions of this run [s]."""
     last_eval: dict[str, Any] | None = None
@@ -191,10 +197,19 @@ def _start_run(args: Args, out: Path, resumed: dict[str, Any] | None) -> _Run:
     bound_j = env.lower_bound_j()
     rounds_total = math.ceil(args.episodes / env.n_worlds)
     point = ResumePoint(rounds=0, best=None, run_id=secrets.token_hex(8), wall_s=0.0)
-    if resumed is not None:
-        point = restore(resumed, args, learner, rng, buffer, _last_path(out), run_id=point.run_id)
-    elif args.init_from is not None:
-        initialise_from(learner, load_checkpoint(args.init_from), env)
+    try:
+        if resumed is not None:
+            point = restore(
+                resumed, args, learner, rng, buffer, _last_path(out), run_id=point.run_id
+            )
+        elif args.init_from is not None:
+            initialise_from(learner, load_checkpoint(args.init_from), env)
+    except BaseException:
+        env.close()
+        raise
+    if args.overwrite:
+        # Only now: every input of the new run has been read and checked.
+        _clear_previous_run(out)
     write_json(out / "args.json", asdict(args))
     logs = RunLogs.open(
         out,
@@ -340,6 +355,22 @@ def _play_rounds(run: _Run) -> None:
             )
 
 
+def _finished(resumed: dict[str, Any], args: Args) -> bool:
+    """Whether the checkpoint ``resumed`` has trained every round of ``args``."""
+    return int(resumed["progress"]["rounds"]) >= math.ceil(args.episodes / args.n_worlds)
+
+
+def _note_rounding(args: Args) -> None:
+    """Say so when --episodes is not a whole number of rounds of B worlds."""
+    total = math.ceil(args.episodes / args.n_worlds) * args.n_worlds
+    if total != args.episodes:
+        print(
+            f"train: --episodes {args.episodes} rounds up to {total}: {total // args.n_worlds} "
+            f"round(s) of {args.n_worlds} parallel worlds (--worlds)",
+            file=sys.stderr,
+        )
+
+
 def _summary(run: _Run) -> dict[str, Any]:
     """The run's summary (also written to summary.json)."""
     return {
@@ -376,9 +407,18 @@ def train(args: Args, *, explicit: set[str] | None = None) -> dict[str, Any]:
         given = explicit_fields(args) if explicit is None else set(explicit)
         args = resumed_args(args, resumed["args"], given)
     _prepare_out(out, args)
+    if resumed is not None and _finished(resumed, args) and (out / "summary.json").is_file():
+        print(
+            f"train: the run in {out} has trained all its episodes; nothing to do", file=sys.stderr
+        )
+        return json.loads((out / "summary.json").read_text())
+    _note_rounding(args)
     run = _start_run(args, out, resumed)
     try:
         _play_rounds(run)
+        if run.last_eval is None and run.completed == run.rounds_total:
+            # A finished run whose summary was lost: its final evaluation, once more.
+            _evaluate(run, run.completed * run.worlds, run.completed)
     finally:
         run.logs.close()
         run.env.close()
