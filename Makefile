@@ -46,8 +46,11 @@ $(VENV)/.installed-dev: pyproject.toml $(VENV)/.torch
 venv: $(VENV)/.installed
 venv-dev: $(VENV)/.installed-dev
 
+# DEMO_ARGS: options of `maup-mj demo`, e.g. `make demo DEMO_ARGS=--overwrite` to replace an
+# earlier demo in videos/demo (refused without it).
+DEMO_ARGS ?=
 demo: $(VENV)/.installed
-	$(BIN)/maup-mj demo
+	$(BIN)/maup-mj demo $(DEMO_ARGS)
 
 test: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
@@ -194,10 +197,10 @@ physics-policies-through: $(foreach f,physics-tiny-pruned stop-trained-tiny-prun
 	kinematic-tiny-pruned,$(TPT)/v15/$(f).pt)
 
 physics-report: physics-policies physics-baselines
-	$(BIN)/maup-mj physics-report --runs $(PT) --speeds 10 15 20 --episodes 16 \
+	$(BIN)/maup-mj physics-report --overwrite --runs $(PT) --speeds 10 15 20 --episodes 16 \
 		--out reports/physics-training
 
 physics-report-through: physics-policies-through
-	$(BIN)/maup-mj physics-report --runs $(TPT) --speeds 15 --episodes 16 --waypoint-mode through \
+	$(BIN)/maup-mj physics-report --overwrite --runs $(TPT) --speeds 15 --episodes 16 --waypoint-mode through \
 		--out reports/physics-training-through
 

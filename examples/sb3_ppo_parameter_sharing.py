@@ -30,7 +30,7 @@ import maup_mj
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--timesteps", type=int, default=256, help="PPO environment steps")
     parser.add_argument("--uavs", type=int, default=2)
     parser.add_argument("--slots", type=int, default=8, help="episode length T")

@@ -48,7 +48,7 @@ def make_env(config: maup_mj.MAUPConfig, seed: int) -> TransformedEnv:
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--iterations", type=int, default=2, help="collect/train rounds")
     parser.add_argument("--frames", type=int, default=64, help="environment steps per round")
     parser.add_argument("--uavs", type=int, default=2)

@@ -54,6 +54,32 @@ def ensure_folder(folder: str | Path, *, option: str | None = None) -> Path:
     return folder
 
 
+OVERWRITE_HINT = "pass --overwrite to replace it, or choose another path"
+
+
+def refuse_existing(path: str | Path, *, overwrite: bool, option: str = "--out") -> None:
+    """Refuse to write over earlier output at ``path`` unless ``overwrite``.
+
+    Free are a path that does not exist and an empty folder.
+
+    Raises:
+        FileExistsError: ``path`` is a file, or a folder that holds anything; the message
+            names the option, lists what is there and says how to replace it.
+    """
+    path = Path(path)
+    if overwrite or not path.exists():
+        return
+    if path.is_dir():
+        names = sorted(child.name for child in path.iterdir())
+        if not names:
+            return
+        shown = ", ".join(names[:4]) + (", ..." if len(names) > 4 else "")
+        detail = f"already holds output ({shown})"
+    else:
+        detail = "already exists"
+    raise FileExistsError(f"{option} {str(path)!r} {detail}; {OVERWRITE_HINT}")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path for ``path``; rename it into place if the block succeeds.

@@ -10,6 +10,7 @@ import argparse
 import copy
 import errno
 import importlib
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -18,11 +19,13 @@ from maup_mj import evaluation
 from maup_mj.cli_common import (
     add_energy_model_argument,
     add_physics_arguments,
+    add_progress_argument,
     add_scenario_arguments,
     config_from_args,
     energy_model_kwargs,
     physics_kwargs,
     print_json,
+    progress_from_args,
     seed_argument,
 )
 from maup_mj.interrupt import EXIT_INTERRUPTED, install_terminate_handler
@@ -70,11 +73,12 @@ def _add_eval_command(subparsers: argparse._SubParsersAction) -> None:
         "--seed",
         type=seed_argument,
         default=0,
-        help="seed (>= 0) of start positions and policy noise",
+        help="seed (>= 0) of start positions and policy noise (default %(default)s)",
     )
     parser.add_argument(
         "--json", action="store_true", help="print one JSON object instead of a table"
     )
+    add_progress_argument(parser, extra=", and --json is not given")
     parser.add_argument(
         "--no-monitor",
         action="store_true",
@@ -94,7 +98,7 @@ def _run_eval(args: argparse.Namespace) -> int:
     monitor = None if args.no_monitor else evaluation.traffic_monitor(config.scenario, args.seed)
     result = evaluation.evaluate(
         policy, config, args.backend, args.episodes, args.seed, monitor=monitor,
-        backend_kwargs=backend_kwargs, progress=not args.json,
+        backend_kwargs=backend_kwargs, progress=progress_from_args(args, quiet=args.json),
     )  # fmt: skip
     result["wall_s"] = time.perf_counter() - started
     if args.json:
@@ -161,7 +165,35 @@ def build_parser() -> argparse.ArgumentParser:
     for module_name, function_name in _COMMANDS:
         module = importlib.import_module(module_name)
         getattr(module, function_name)(subparsers)
+    _strip_markup(parser)
     return parser
+
+
+_ROLE = re.compile(r":[a-z]+:`(~?)([^`]+)`")
+"""A Sphinx cross-reference such as :func:`~maup_mj.evaluation.evaluate`."""
+
+
+def plain_text(text: str) -> str:
+    """``text`` without the reStructuredText markup of docstrings: ``code`` becomes code and
+    :func:`~a.b` becomes b (argparse prints descriptions and help texts as they are)."""
+    text = _ROLE.sub(lambda m: m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2), text)
+    return text.replace("``", "")
+
+
+def _strip_markup(parser: argparse.ArgumentParser) -> None:
+    """Apply :func:`plain_text` to the description and help texts of ``parser`` and of its
+    subcommands (many descriptions are module docstrings)."""
+    if parser.description:
+        parser.description = plain_text(parser.description)
+    for action in parser._actions:
+        if isinstance(action.help, str):
+            action.help = plain_text(action.help)
+        if isinstance(action, argparse._SubParsersAction):
+            for choice in action._choices_actions:
+                if isinstance(choice.help, str):
+                    choice.help = plain_text(choice.help)
+            for subparser in action.choices.values():
+                _strip_markup(subparser)
 
 
 def explicit_options(parser: argparse.ArgumentParser, argv: Sequence[str]) -> set[str]:

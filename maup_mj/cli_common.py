@@ -19,6 +19,7 @@ from maup_mj.params import (
     WAYPOINT_MODES,
     MAUPConfig,
 )
+from maup_mj.progress import PROGRESS_HELP, show_progress
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser, *, slots: int | None = None) -> None:
@@ -86,6 +87,25 @@ def seed_argument(text: str) -> int:
     return _integer_at_least(text, 0)
 
 
+def add_progress_argument(parser: argparse.ArgumentParser, *, extra: str = "") -> None:
+    """Add ``--progress / --no-progress`` (default None: the rule of
+    :func:`maup_mj.progress.show_progress`); ``extra`` is appended to the help text."""
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help=PROGRESS_HELP.removesuffix(")") + extra + ")",
+    )
+
+
+def progress_from_args(args: argparse.Namespace, *, quiet: bool = False) -> bool:
+    """Whether to show progress bars: ``--progress`` or ``--no-progress`` when given, else
+    the automatic rule, which ``quiet`` (e.g. ``--json``) turns off."""
+    if args.progress is None and quiet:
+        return False
+    return show_progress(args.progress)
+
+
 def print_json(obj: Any) -> None:
     """Print one JSON object on stdout; always valid JSON.
 
@@ -104,7 +124,8 @@ def add_energy_model_argument(parser: argparse.ArgumentParser) -> None:
         choices=["kinematic", "calibrated"],
         default="kinematic",
         help="slot energy of the kinematic backend: 'kinematic' (the paper's eq. 5) or "
-        "'calibrated' (surrogate fitted to the MuJoCo stack by `maup-mj validate-energy`)",
+        "'calibrated' (surrogate fitted to the MuJoCo stack by `maup-mj validate-energy`) "
+        "(default %(default)s)",
     )
 
 
@@ -164,3 +185,13 @@ def physics_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1 (the parser rejects anything else with a clear error)."""
     return _integer_at_least(text, 1)
+
+
+def add_overwrite_argument(parser: argparse.ArgumentParser, *, target: str = "--out") -> None:
+    """``--overwrite``: write over earlier output at ``target`` (refused without it)."""
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help=f"replace earlier output at {target} (without it an existing file, or a folder "
+        "that holds anything, is refused)",
+    )

@@ -4,8 +4,8 @@ highway; writes an evaluation video and an energy report.
 The report compares, for the same episode: the energy measured on the physics stack
 (rotor power from simulated thrust), the paper's kinematic prediction (eq. 5) for the very
 distances the policy commanded, and the oracle lower bound; plus the monitoring metrics of
-the downward cameras. Hover and Oracle baselines are flown on the physics stack for the same
-seed as a reference.
+the downward cameras. The Hover, Oracle and physics-oracle baselines are flown on the
+physics stack for the same seed as a reference.
 """
 
 from __future__ import annotations
@@ -16,8 +16,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from maup_mj.atomic import ensure_folder, write_json, write_text
-from maup_mj.cli_common import seed_argument
+from maup_mj.atomic import ensure_folder, refuse_existing, write_json, write_text
+from maup_mj.cli_common import (
+    add_overwrite_argument,
+    add_progress_argument,
+    progress_from_args,
+    seed_argument,
+)
 from maup_mj.controllers.governor import DEFAULT_GENTLE_DISTANCE_M
 from maup_mj.evaluation import evaluate
 from maup_mj.params import (
@@ -98,19 +103,28 @@ def add_demo_command(subparsers: argparse._SubParsersAction) -> None:
         "d_max every slot, the physics says to hover)",
     )
     parser.add_argument(
-        "--params", choices=list(POWER_SET_NAMES), default="paper", help="power parameter set"
+        "--params",
+        choices=list(POWER_SET_NAMES),
+        default="paper",
+        help="power parameter set of eq. 4 (default %(default)s)",
     )
     parser.add_argument(
-        "--seed", type=seed_argument, default=0, help="seed (>= 0) of start, traffic and policy"
+        "--seed",
+        type=seed_argument,
+        default=0,
+        help="seed (>= 0) of start, traffic and policy (default %(default)s)",
     )
     parser.add_argument(
         "--out", type=Path, default=Path("videos/demo"), help="output folder (default %(default)s)"
     )
+    add_overwrite_argument(parser)
     parser.add_argument(
         "--no-baselines",
         action="store_true",
-        help="skip flying the Hover and Oracle baselines on the physics stack for comparison",
+        help="skip flying the Hover, Oracle and physics-oracle baselines on the physics stack "
+        "for comparison",
     )
+    add_progress_argument(parser)
     parser.set_defaults(func=run_demo)
 
 
@@ -129,14 +143,17 @@ def run_demo(args: argparse.Namespace) -> int:
     scenario = ScenarioParams(n_uavs=args.uavs, n_slots=args.slots, speed_mps=args.speed)
     config = MAUPConfig(scenario=scenario, power=power_params(args.params))
     out: Path = args.out
+    refuse_existing(out, overwrite=args.overwrite)
     ensure_folder(out, option="--out")
     started = time.perf_counter()
     policy = load_policy(policy_name, config)
+    progress = progress_from_args(args)
     print(f"maup-mj demo: {policy_name} flies {args.uavs} UAVs for {args.slots} slots on MuJoCo")
     settings = VideoSettings()
     video = render_episode(
-        policy, config, out / "eval.mp4", seed=args.seed, settings=settings, start="road"
-    )
+        policy, config, out / "eval.mp4", seed=args.seed, settings=settings, start="road",
+        progress=progress,
+    )  # fmt: skip
     baselines: dict[str, dict[str, Any]] = {}
     # The same network trained on eq. 5 flies the same episode on camera, beside the shipped one.
     if policy_name == "tiny-maup" and shipped_checkpoint(args.speed, COMPARISON_POLICY).is_file():
@@ -148,6 +165,7 @@ def run_demo(args: argparse.Namespace) -> int:
             seed=args.seed,
             settings=settings,
             start="road",
+            progress=progress,
         )
         video["side_by_side"] = str(
             side_by_side(
@@ -164,7 +182,7 @@ def run_demo(args: argparse.Namespace) -> int:
     if not args.no_baselines:
         for name in (b for b in (*BASELINES, "physics-oracle") if b != policy_name):
             baselines[name] = evaluate(
-                load_policy(name, config), config, "mujoco", 1, args.seed, progress=True
+                load_policy(name, config), config, "mujoco", 1, args.seed, progress=progress
             )
     report = _report(policy_name, config, video, baselines, time.perf_counter() - started)
     write_json(out / "energy_report.json", report)

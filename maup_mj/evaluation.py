@@ -13,6 +13,7 @@ from maup_mj.energy import slot_energy_j
 from maup_mj.finite import check_result
 from maup_mj.params import DEFAULT_ROTOR_MODEL, MAUPConfig, ScenarioParams
 from maup_mj.physics_bound import physics_bound_j
+from maup_mj.progress import show_progress
 from maup_mj.task import BatchedMAUPEnv, Monitor
 
 MAX_WORLDS = {"kinematic": 256, "mujoco": 8}
@@ -46,7 +47,7 @@ def evaluate(
     n_worlds: int | None = None,
     backend_kwargs: dict[str, Any] | None = None,
     monitor: Monitor | None = None,
-    progress: bool = False,
+    progress: bool | None = False,
 ) -> dict[str, Any]:
     """Run ``episodes`` episodes of ``policy`` and summarise energy against the lower bound.
 
@@ -70,7 +71,7 @@ def evaluate(
         total=episodes * config.scenario.n_slots,
         desc=f"eval {policy.name}",
         unit="slot",
-        disable=not progress,
+        disable=not show_progress(progress),
     )
     env = None
     remaining = episodes

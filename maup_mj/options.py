@@ -20,6 +20,7 @@ from typing import Any
 
 from maup_mj.params import (
     BOUNDARY_RULES,
+    MAX_UAVS,
     PAPER_POWER,
     POWER_SET_NAMES,
     ZENG_POWER,
@@ -85,7 +86,9 @@ class ScenarioOptions:
     Defaults come from :class:`maup_mj.params.ScenarioParams`; the help texts are in each
     field's :class:`OptionInfo`."""
 
-    uavs: int = _scenario_option("n_uavs", "number of UAVs M (default %(default)s)")
+    uavs: int = _scenario_option(
+        "n_uavs", f"number of UAVs M, 1 to {MAX_UAVS:,} (default %(default)s)"
+    )
     speed: float = _scenario_option("speed_mps", "flight speed V in m/s (default %(default)s)")
     slots: int = _scenario_option("n_slots", "slots per episode T (default %(default)s)")
     slot_seconds: float = _scenario_option("slot_s", "slot duration tau in s (default %(default)s)")

@@ -99,6 +99,10 @@ MAX_AREA_SIDE_M = 100_000.0
 """Largest area side S [m]: 100 km, where the default link of :class:`CommParams` (2.4 GHz,
 0.1 W, free space) is received 20 dB below the noise, and single-precision positions (as
 rendered) are resolved only to about 1 cm."""
+MAX_UAVS = 1_000
+"""Most UAVs M per world [-]: 50 times the largest swarm the project flies (20, in the
+tests). Observations, the critics' inputs and the kinematic backend's pairwise terms grow
+as M^2 (an evaluation of M = 4,000 needs about 1.3 GB, M = 100,000 runs out of memory)."""
 MAX_ALTITUDE_M = 10_000.0
 """Highest flight altitude H [m]: the air density is a sea-level constant in eq. 4, which
 is off by a factor of three at 10 km."""
@@ -200,7 +204,7 @@ def load_fitted_power(path: Path = FITTED_POWER_FILE) -> PowerParams:
     except (OSError, KeyError, TypeError, json.JSONDecodeError) as error:
         raise ValueError(
             f"the 'fitted' power set needs {path} ({error}); make it with "
-            "`maup-mj validate-energy --fit-params`"
+            "`maup-mj validate-energy --fit-params` (--overwrite to replace a damaged one)"
         ) from None
 
 
@@ -304,7 +308,7 @@ class ScenarioParams:
 
     Attributes:
         area_side_m: Side S of the square monitored area [m]; the area is [0, S] x [0, S].
-        n_uavs: Number of UAVs M [-].
+        n_uavs: Number of UAVs M [-], at most :data:`MAX_UAVS`.
         altitude_m: Fixed flight altitude H [m].
         n_slots: Episode length T in slots [-].
         slot_s: Slot duration tau [s].
@@ -342,6 +346,11 @@ class ScenarioParams:
                 object.__setattr__(self, name, int(value))
         if not isinstance(self.n_uavs, int) or isinstance(self.n_uavs, bool) or self.n_uavs < 1:
             raise ValueError(f"{owner}.n_uavs = {self.n_uavs!r} must be an integer >= 1")
+        if self.n_uavs > MAX_UAVS:
+            raise ValueError(
+                f"{owner}.n_uavs = {self.n_uavs!r} exceeds the limit of {MAX_UAVS:,} UAVs per "
+                "world (memory grows as the square of the number of UAVs)"
+            )
         if not isinstance(self.n_slots, int) or isinstance(self.n_slots, bool) or self.n_slots < 1:
             raise ValueError(f"{owner}.n_slots = {self.n_slots!r} must be an integer >= 1")
         _check_range(owner, "altitude_m", self.altitude_m, 0.0, MAX_ALTITUDE_M, low_open=True)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from maup_mj import atomic, reporting, task
+from maup_mj.cli_common import add_overwrite_argument
 from maup_mj.evaluation import evaluate
 from maup_mj.params import DEFAULT_WAYPOINT_MODE, WAYPOINT_MODES, MAUPConfig
 from maup_mj.physics_bound import _physics_source_hash
@@ -329,10 +330,18 @@ def add_physics_report_command(subparsers: argparse._SubParsersAction) -> None:
         help="folder with v{speed}/{label}.pt checkpoints (default %(default)s)",
     )
     parser.add_argument(
-        "--speeds", type=float, nargs="+", default=[10.0, 15.0, 20.0], help="speeds V in m/s"
+        "--speeds",
+        type=float,
+        nargs="+",
+        default=[10.0, 15.0, 20.0],
+        help="speeds V in m/s (default: 10 15 20)",
     )
     parser.add_argument(
-        "--episodes", type=int, default=16, help="evaluation episodes per point (default 16)"
+        "--episodes",
+        type=int,
+        default=16,
+        help="evaluation episodes per point, at least 2 for the 95%% confidence interval "
+        "(default %(default)s)",
     )
     parser.add_argument(
         "--out",
@@ -346,18 +355,42 @@ def add_physics_report_command(subparsers: argparse._SubParsersAction) -> None:
         default=DEFAULT_WAYPOINT_MODE,
         help="waypoint mode of every MuJoCo evaluation (default %(default)s)",
     )
+    parser.add_argument(
+        "--baselines-only",
+        action="store_true",
+        help="report the baselines alone when --runs holds no checkpoint (refused without it)",
+    )
+    add_overwrite_argument(parser)
     parser.set_defaults(func=_run)
+
+
+def _check_runs(runs: Path, speeds: list[float], baselines_only: bool) -> None:
+    """Refuse a report without a trained policy unless only the baselines were asked for.
+
+    Raises:
+        ValueError: no ``v{speed}/*.pt`` under ``runs`` and not ``baselines_only``.
+    """
+    if baselines_only or any(any((runs / f"v{s:g}").glob("*.pt")) for s in speeds):
+        return
+    raise ValueError(
+        f"--runs {str(runs)!r} holds no checkpoint v{{speed}}/*.pt for the speeds "
+        f"{', '.join(f'{s:g}' for s in speeds)}; train them (`make physics-policies`), "
+        "or pass --baselines-only for a report of the baselines alone"
+    )
 
 
 def _run(args: argparse.Namespace) -> int:
     if args.episodes < 2:
         raise ValueError(f"--episodes {args.episodes}: an interval needs at least 2 episodes")
+    _check_runs(args.runs, args.speeds, args.baselines_only)
+    atomic.refuse_existing(args.out, overwrite=args.overwrite)
     rows = run_report(
         args.runs,
         args.speeds,
         args.episodes,
         waypoint_mode=args.waypoint_mode,
-        cache=args.runs / f"report-cache-{args.waypoint_mode}.json",
+        # The evaluation cache lives with the runs it caches, when there are any.
+        cache=args.runs / f"report-cache-{args.waypoint_mode}.json" if args.runs.is_dir() else None,
     )
     command = "maup-mj physics-report " + " ".join(
         [

@@ -64,6 +64,16 @@ def policy_names() -> list[str]:
     return sorted(BASELINES) + list(PHYSICS_POLICIES) + sorted(SHIPPED_POLICIES)
 
 
+def _folder_message(path: Path) -> str:
+    """The error for a ``--policy`` that names a folder, suggesting a checkpoint in it."""
+    found = sorted(path.glob("*.pt")) + sorted(path.glob("checkpoints/*.pt"))
+    hint = f" such as {str(found[0])!r}" if found else ""
+    return (
+        f"policy {str(path)!r} is a folder, not a checkpoint file; pass a .pt file{hint} "
+        "written by maup-mj train or prune"
+    )
+
+
 def load_policy(spec: str, config: MAUPConfig | None = None) -> Policy:
     """Return the baseline or trained policy named ``spec``.
 
@@ -84,6 +94,8 @@ def load_policy(spec: str, config: MAUPConfig | None = None) -> Policy:
         raise ValueError(
             f"unknown policy {spec!r}; expected one of {policy_names()} or a checkpoint path"
         )
+    if path.is_dir():
+        raise ValueError(_folder_message(path))
     if not path.is_file():
         raise ValueError(f"policy checkpoint {str(path)!r} does not exist")
     from maup_mj.train.checkpoint import CheckpointPolicy  # deferred: imports torch

@@ -438,7 +438,7 @@ def read_calibrations(path: Path) -> list[CalibratedSlotEnergy]:
         if not isinstance(stored, int | float) or not math.isclose(stored, value, rel_tol=1e-9):
             raise ValueError(
                 f"calibration file {str(path)!r} was fitted with {name} = {stored!r}, but the "
-                f"vehicle model has {value!r}; rerun `maup-mj validate-energy`"
+                f"vehicle model has {value!r}; rerun `maup-mj validate-energy --overwrite`"
             )
     fits = document.get("fits")
     if not isinstance(fits, list) or not fits:

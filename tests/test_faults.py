@@ -185,8 +185,9 @@ def test_a_render_on_a_broken_gl_backend_keeps_the_previous_video(tmp_path: Path
         pytest.skip(f"no off-screen OpenGL here: {one_error_line(first.stderr)}")
     good = video.read_bytes()
     again = run_cli(
-        "render", "--slots", "1", "--size", "160x120", "--out", str(video), env={"MUJOCO_GL": gl}
-    )
+        "render", "--slots", "1", "--size", "160x120", "--out", str(video), "--overwrite",
+        env={"MUJOCO_GL": gl},
+    )  # fmt: skip
     if again.returncode == 0:
         pytest.skip(f"MUJOCO_GL={gl} works on this machine")
     assert again.returncode == 2
@@ -514,7 +515,17 @@ def test_sigint_during_a_render_keeps_the_previous_video(tmp_path: Path) -> None
         assert first.returncode == 2, first.stderr  # no OpenGL here: a one-line error
         pytest.skip(f"no off-screen OpenGL: {one_error_line(first.stderr)}")
     good = video.read_bytes()
-    argv = [*MAUP_MJ, "render", "--slots", "200", "--size", "160x120", "--out", str(video)]
+    argv = [
+        *MAUP_MJ,
+        "render",
+        "--slots",
+        "200",
+        "--size",
+        "160x120",
+        "--out",
+        str(video),
+        "--overwrite",
+    ]
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120.0

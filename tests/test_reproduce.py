@@ -149,7 +149,9 @@ def test_readme_records_the_command_and_budget(quick_report):
 
 def test_rerun_resumes_from_the_finished_trials(quick_report):
     out, argv = quick_report
-    assert _run(argv) == 0
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        _run(argv)  # the report of the first run is kept without --overwrite
+    assert _run([*argv, "--overwrite"]) == 0
     timing = {row["stage"]: row for row in _rows(out / "timing.csv")}
     assert int(timing["total"]["trials"]) > 0
     assert int(timing["total"]["run"]) == 0

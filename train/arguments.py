@@ -56,15 +56,17 @@ def add_dataclass_arguments(
     *,
     skip: Iterable[str] = (),
     choices: Mapping[str, Iterable[Any]] | None = None,
+    required: Iterable[str] = (),
 ) -> None:
     """Add ``--field-name`` for every field of dataclass ``cls`` not in ``skip``.
 
     ``bool`` fields become ``--name / --no-name``; ``X | None`` fields also accept "none".
-    Help texts are the field docstrings (followed by the default).
+    Help texts are the field docstrings, followed by the default unless the docstring states
+    it (``(default: ...)``); a field in ``required`` must be given.
     """
     docs = field_docs(cls)
     choices = choices or {}
-    skipped = set(skip)
+    skipped, needed = set(skip), set(required)
     for item in dataclasses.fields(cls):
         if item.name in skipped:
             continue
@@ -72,7 +74,7 @@ def add_dataclass_arguments(
         optional = annotation.endswith("|None")
         base = annotation.removesuffix("|None")
         default = item.default if item.default is not dataclasses.MISSING else None
-        help_text = docs.get(item.name, "").replace("%", "%%") + " (default: %(default)s)"
+        help_text = _help_text(docs.get(item.name, ""), item.name in needed)
         flag = "--" + item.name.replace("_", "-")
         if base == "bool":
             parser.add_argument(
@@ -86,10 +88,22 @@ def add_dataclass_arguments(
             flag,
             type=_optional(convert) if optional else convert,
             default=default,
+            required=item.name in needed,
             choices=list(choices[item.name]) if item.name in choices else None,
             help=help_text,
             metavar=None if item.name in choices else base.upper(),
         )
+
+
+def _help_text(doc: str, required: bool) -> str:
+    """argparse help of a field documented ``doc``: the default appended unless ``doc``
+    states it or the option is required."""
+    text = doc.replace("%", "%%")
+    if required:
+        return f"{text} (required)"
+    if "(default" in doc:
+        return text
+    return text + " (default: %(default)s)"
 
 
 def dataclass_from_namespace(cls: type[T], namespace: argparse.Namespace) -> T:

@@ -266,8 +266,11 @@ def evaluate_actor(
     seed: int,
     name: str,
     backend_kwargs: dict[str, Any] | None = None,
+    *,
+    progress: bool | None = False,
 ) -> dict[str, Any]:
-    """Deterministic evaluation (noise off) with :func:`maup_mj.evaluation.evaluate`."""
+    """Deterministic evaluation (noise off) with :func:`maup_mj.evaluation.evaluate`
+    (``progress``: its progress bar; None: when stderr is a terminal and CI is unset)."""
     return evaluate(
         ActorPolicy(learner.actor, name=name),
         config,
@@ -275,6 +278,7 @@ def evaluate_actor(
         episodes=episodes,
         seed=seed,
         backend_kwargs=backend_kwargs,
+        progress=progress,
     )
 
 

@@ -103,6 +103,10 @@ def export_checkpoint(
         raise ValueError(f"format = {fmt!r}; expected one of {list(FORMATS)}")
     if quant not in QUANT_MODES:
         raise ValueError(f"quant = {quant!r}; expected one of {list(QUANT_MODES)}")
+    if fmt != "c" and (quant != "per-tensor" or layout != "dense"):
+        raise ValueError(f"--quant and --layout apply to --format c only, not {fmt}")
+    if fmt == "policy" and uav is not None:
+        raise ValueError("--uav applies to --format c and onnx: a policy file holds every UAV")
     checkpoint = load_checkpoint(checkpoint_path)
     n_uavs = checkpoint["n_uavs"]
     if uav is not None and not 0 <= uav < n_uavs:
@@ -141,6 +145,9 @@ def export_checkpoint(
 
 def add_export_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj export``."""
+    # deferred: train imports no CLI code at module level
+    from maup_mj.cli_common import add_overwrite_argument
+
     parser = subparsers.add_parser(
         "export",
         help="export a trained actor to ONNX or to int8 C for a microcontroller",
@@ -168,10 +175,12 @@ def add_export_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--uav", type=int, default=None, help="export only this UAV index (default: all UAVs)"
     )
+    add_overwrite_argument(parser)
     parser.set_defaults(func=_run_export)
 
 
 def _run_export(args: argparse.Namespace) -> int:
+    atomic.refuse_existing(args.out, overwrite=args.overwrite)
     records = export_checkpoint(
         args.checkpoint, args.format, args.out, uav=args.uav, quant=args.quant, layout=args.layout
     )

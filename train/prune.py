@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -49,9 +50,11 @@ from maup_mj.train.size import network_bytes
 from maup_mj.train.train_args import DEFAULT_WORLDS, Args, make_learner
 from maup_mj.train.warm_start import initialise_from
 from torch.nn.utils import prune
+from tqdm.auto import tqdm
 
-from maup_mj.atomic import ensure_folder
+from maup_mj.atomic import ensure_folder, refuse_existing
 from maup_mj.params import MAUPConfig
+from maup_mj.progress import show_progress
 from maup_mj.reporting import new_figure, save_figure, write_csv
 from maup_mj.task import BACKEND_NAMES, BatchedMAUPEnv
 
@@ -199,8 +202,11 @@ class PruneArgs:
     """report int8 storage with per-output-channel scales (default: per tensor)"""
     seed: int = 1
     """seed of fine-tuning and of the evaluation start positions"""
-    progress: bool = False
-    """show progress bars"""
+    progress: bool | None = None
+    """show progress bars of the fine-tuning rounds and evaluations on stderr (default: on
+    when stderr is a terminal and the CI environment variable is unset)"""
+    overwrite: bool = False
+    """replace an existing --out (a .pt file, or a --sweep folder that holds anything)"""
 
     def __post_init__(self) -> None:
         if not isinstance(self.seed, int) or self.seed < 0:
@@ -213,6 +219,8 @@ class PruneArgs:
             raise ValueError(f"sparsity = {self.sparsity!r} must lie in [0, 1)")
         if self.finetune_episodes < 0 or self.steps < 1 or self.eval_episodes < 1:
             raise ValueError("finetune_episodes must be >= 0, steps and eval_episodes >= 1")
+        if not (math.isfinite(self.finetune_noise) and self.finetune_noise >= 0.0):
+            raise ValueError(f"finetune_noise = {self.finetune_noise!r} must be finite and >= 0")
 
     def sweep_values(self) -> list[float]:
         """The sparsities of ``--sweep``, validated."""
@@ -309,6 +317,7 @@ def prune_checkpoint(
         eval_seed(pargs.seed),
         "pruned",
         backend_kwargs,
+        progress=pargs.progress,
     )
     pruning = {
         "sparsity": sparsity,
@@ -349,6 +358,13 @@ def _prune_and_finetune(
         else 0
     )
     round_index = 0
+    bar = tqdm(
+        total=rounds_per_step * len(targets),
+        desc=f"fine-tune to {sparsity:.2f}",
+        unit="round",
+        disable=not show_progress(pargs.progress) or rounds_per_step == 0,
+        leave=False,
+    )
     for target in targets:
         prune_learner(learner, target, pargs.scope)
         for _ in range(rounds_per_step):
@@ -367,6 +383,8 @@ def _prune_and_finetune(
                 reward_scale=args.reward_scale,
             )
             round_index += 1
+            bar.update()
+    bar.close()
     make_permanent(learner.actor)
     make_permanent(learner.actor_target)
     return FineTuning(steps=len(targets), episodes=rounds_per_step * len(targets) * env.n_worlds)
@@ -374,10 +392,12 @@ def _prune_and_finetune(
 
 def run_sweep(pargs: PruneArgs) -> list[dict[str, Any]]:
     """Prune the checkpoint to every sparsity of ``--sweep``; write CSV, PNG, checkpoints."""
+    sparsities = pargs.sweep_values()  # checked before anything is written
+    refuse_existing(pargs.out, overwrite=pargs.overwrite)
     source = load_checkpoint(pargs.checkpoint)
     out = ensure_folder(pargs.out, option="--out")
     rows = []
-    for sparsity in pargs.sweep_values():
+    for sparsity in sparsities:
         pruned = prune_checkpoint(source, sparsity, pargs)
         save_checkpoint(out / f"sparsity_{sparsity:.2f}.pt", pruned)
         p, e = pruned["pruning"], pruned["evaluation"]
@@ -472,6 +492,7 @@ def add_prune_command(subparsers: argparse._SubParsersAction) -> None:
         parser,
         PruneArgs,
         choices={"schedule": SCHEDULES, "scope": SCOPES, "backend": BACKEND_NAMES},
+        required=("checkpoint",),
     )
     parser.set_defaults(func=_run_prune)
 
@@ -490,7 +511,14 @@ def _run_prune(namespace: argparse.Namespace) -> int:
     out = Path(pargs.out)
     if out.suffix != ".pt":
         out = out / f"sparsity_{pargs.sparsity:.2f}.pt"
+    refuse_existing(out, overwrite=pargs.overwrite)
     ensure_folder(out.parent, option="--out")  # before the work, not after it
+    if pargs.schedule == "gradual" and pargs.finetune_episodes == 0:
+        print(
+            "prune: --schedule gradual without --finetune-episodes has no training between its "
+            "steps, so it prunes the same connections as --schedule oneshot",
+            file=sys.stderr,
+        )
     pruned = prune_checkpoint(load_checkpoint(pargs.checkpoint), pargs.sparsity, pargs)
     save_checkpoint(out, pruned)
     print_json(

@@ -66,8 +66,9 @@ def resumed_args(args: Args, stored: dict[str, Any], explicit: set[str]) -> Args
                 f"{stored[name]!r}; a resumed run keeps its options: drop {flag}, or start a "
                 "new run (--overwrite or another --out)"
             )
-    # --overwrite started the stored run; it has no meaning for the resumed one.
-    taken = {"out", "resume", "overwrite"} | (explicit & set(RESUME_OVERRIDES))
+    # --overwrite started the stored run and has no meaning for the resumed one; whether
+    # bars are drawn depends on where this command runs, not on where the run started.
+    taken = {"out", "resume", "overwrite", "progress"} | (explicit & set(RESUME_OVERRIDES))
     return replace(Args(**stored), **{k: getattr(args, k) for k in taken})
 
 

@@ -13,6 +13,7 @@ from maup_mj.train.episodes import RoundStats
 from tqdm.auto import tqdm
 
 from maup_mj.atomic import write_csv
+from maup_mj.progress import show_progress
 
 TRAIN_SCALARS = (
     "energy_j",
@@ -118,21 +119,30 @@ class RunLogs:
 
     @classmethod
     def open(
-        cls, out: Path, *, tensorboard: bool, progress: bool, label: str, episodes: int, done: int
+        cls,
+        out: Path,
+        *,
+        tensorboard: bool,
+        progress: bool | None,
+        label: str,
+        episodes: int,
+        done: int,
     ) -> RunLogs:
         """Logs in ``out`` of a run of ``episodes`` episodes of which ``done`` are trained
         (rows after ``done``, which a resumed run repeats, are dropped; a new run has none).
 
         Args:
             tensorboard: Write TensorBoard scalars (else a writer that does nothing).
-            progress: Show the progress bar.
+            progress: Show the progress bar (None: when stderr is a terminal and CI is unset).
             label: Progress bar text.
         """
         train, evaluation = CsvLog(out / "train.csv"), CsvLog(out / "eval.csv")
         train.drop_after(done)
         evaluation.drop_after(done)
         writer = _open_writer(out / "tensorboard") if tensorboard else _NoWriter()
-        bar = tqdm(total=episodes, initial=done, unit="ep", desc=label, disable=not progress)
+        bar = tqdm(
+            total=episodes, initial=done, unit="ep", desc=label, disable=not show_progress(progress)
+        )
         return cls(train, evaluation, writer, bar)
 
     def log_round(self, row: dict[str, Any], worlds: int, noise_std: float) -> None:

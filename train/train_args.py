@@ -129,7 +129,8 @@ class Args(ScenarioOptions):
     eval_episodes: int = 16
     """episodes per evaluation (fixed start positions: seed + 1,000,000)"""
     checkpoint_every: int = 500
-    """episodes between writes of checkpoints/last.pt (also written at the end)"""
+    """episodes between writes of checkpoints/last.pt (also written at the end); 0: only at
+    the end"""
     save_replay: bool = False
     """also write checkpoints/replay.npz so --resume continues bit-exactly (large file)"""
     init_from: str | None = None
@@ -144,8 +145,9 @@ class Args(ScenarioOptions):
     tensorboard/ (without it, or --resume, an existing run is refused)"""
     torch_threads: int = 1
     """torch CPU threads (1 is reproducible and fastest for these small networks)"""
-    progress: bool = True
-    """show a tqdm progress bar"""
+    progress: bool | None = None
+    """show a tqdm progress bar on stderr (default: on when stderr is a terminal and the CI
+    environment variable is unset)"""
     tensorboard: bool = True
     """write TensorBoard scalars to <out>/tensorboard"""
 

@@ -5,7 +5,9 @@ function)), imported lazily, so that a module can add its own benchmark by addin
 here or by calling :func:`register_benchmark` before the parser is built. A run function
 takes the measuring time per figure in seconds (and, for a target listed in
 :data:`TARGET_OPTIONS`, those options as keyword arguments) and returns a JSON-serialisable
-dict; a print function prints that dict as a table.
+dict; a print function prints that dict as a table. A target's module may also define
+``check_options(**options)``, called for every target before any of them runs, which raises
+ValueError for a bad option (a missing sweep file, a peer interpreter that is none).
 """
 
 from __future__ import annotations
@@ -83,7 +85,9 @@ def add_bench_command(subparsers: argparse._SubParsersAction) -> None:
         "--seconds",
         type=float,
         default=3.0,
-        help="measuring time per figure and configuration in s (default %(default)s)",
+        help="measuring time per figure and configuration in s (default %(default)s); render "
+        "times about 60 frames per camera per second of it, but its evaluation video is "
+        "always one short episode; distributed ignores it (the sweep sets the work)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     _add_distributed_arguments(parser)
@@ -114,15 +118,32 @@ def target_names(target: str) -> list[str]:
     return [target]
 
 
+def _target_options(name: str, args: argparse.Namespace) -> dict[str, Any]:
+    """The options of target ``name`` (:data:`TARGET_OPTIONS`) as given on the command line."""
+    return {key: getattr(args, key) for key in TARGET_OPTIONS.get(name, ())}
+
+
+def check_target_options(name: str, options: dict[str, Any]) -> None:
+    """Call the ``check_options`` of target ``name``'s module, if it has one.
+
+    Raises:
+        ValueError: an option the target cannot run with.
+    """
+    check = getattr(importlib.import_module(BENCHMARKS[name][0]), "check_options", None)
+    if check is not None:
+        check(**options)
+
+
 def _run_bench(args: argparse.Namespace) -> int:
     if not args.seconds > 0:
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
     names = target_names(args.target)
+    for name in names:
+        check_target_options(name, _target_options(name, args))
     results = {}
     for name in names:
         run, show = _resolve(name)
-        options = {key: getattr(args, key) for key in TARGET_OPTIONS.get(name, ())}
-        results[name] = run(args.seconds, **options)
+        results[name] = run(args.seconds, **_target_options(name, args))
         if not args.json:
             show(results[name])
     if args.json:

@@ -45,6 +45,20 @@ def available_executors() -> tuple[str, ...]:
     return ("local", "ray") if importlib.util.find_spec("ray") is not None else ("local",)
 
 
+def check_options(*, sweep: str | Path, repeats: int, max_concurrent: int) -> None:
+    """Check the options of :func:`bench_distributed` before anything runs.
+
+    Raises:
+        ValueError: ``repeats`` or ``max_concurrent`` below 1, or a sweep file that is
+            missing or invalid (:func:`~maup_mj.distributed.sweep.load_sweep`'s message).
+    """
+    if not isinstance(repeats, int) or repeats < 1:
+        raise ValueError(f"repeats = {repeats!r} must be an integer >= 1")
+    if not isinstance(max_concurrent, int) or max_concurrent < 1:
+        raise ValueError(f"max_concurrent = {max_concurrent!r} must be an integer >= 1")
+    load_sweep(sweep)
+
+
 def bench_distributed(
     seconds: float | None = None,
     *,
@@ -69,10 +83,7 @@ def bench_distributed(
         its ``wall_s``, ``ok`` (trials that succeeded), per-trial ``trials`` resources and
         ``metrics`` (the trials' energies [J]).
     """
-    if not isinstance(repeats, int) or repeats < 1:
-        raise ValueError(f"repeats = {repeats!r} must be an integer >= 1")
-    if not isinstance(max_concurrent, int) or max_concurrent < 1:
-        raise ValueError(f"max_concurrent = {max_concurrent!r} must be an integer >= 1")
+    check_options(sweep=sweep, repeats=repeats, max_concurrent=max_concurrent)
     options = ["--sweep", str(sweep), "--max-concurrent", str(max_concurrent)]
     runs: dict[str, list[dict[str, Any]]] = {
         name: [] for name in executors or available_executors()

@@ -21,6 +21,7 @@ float32. Both run on every core of the machine. Figures are printed, never asser
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -41,14 +42,10 @@ def peer_rates(python: Path, seconds: float, configs: tuple[tuple[int, int], ...
     """Run the peer script in ``python``; its JSON result.
 
     Raises:
-        ValueError: No interpreter at ``python``.
+        ValueError: No Python interpreter at ``python`` (:func:`check_options`).
         RuntimeError: The peer script failed, or its drones did not stay finite.
     """
-    if not python.exists():
-        raise ValueError(
-            f"no peer interpreter at {python}: `make bench-peer` builds one in .venv-peer "
-            f"(Crazyflow and JAX pinned in {PEER_REQUIREMENTS.name})"
-        )
+    python = check_interpreter(python)
     command = [str(python), str(PEER_SCRIPT), repr(seconds), *(f"{w},{d}" for w, d in configs)]
     completed = subprocess.run(command, capture_output=True, text=True, check=False)
     if completed.returncode != 0:
@@ -59,6 +56,38 @@ def peer_rates(python: Path, seconds: float, configs: tuple[tuple[int, int], ...
     if diverged:
         raise RuntimeError(f"the peer's drones diverged (its rate would time NaN): {diverged}")
     return result
+
+
+def check_interpreter(python: str | Path) -> Path:
+    """``python`` as an absolute path (so that a bare name is not looked up on PATH), after
+    checking that it runs as a Python interpreter.
+
+    Raises:
+        ValueError: nothing at ``python``, or a file that is not a Python interpreter.
+    """
+    path = Path(python).absolute()
+    setup = (
+        f"`make bench-peer` builds one in .venv-peer (Crazyflow and JAX pinned in "
+        f"{PEER_REQUIREMENTS.name})"
+    )
+    if not path.exists():
+        raise ValueError(f"no peer interpreter at {str(python)!r}: {setup}")
+    not_python = f"--peer-python {str(python)!r} is not a Python interpreter; {setup}"
+    if not path.is_file() or not os.access(path, os.X_OK):
+        raise ValueError(not_python)
+    probe = [str(path), "-c", "import sys; print(sys.hexversion)"]
+    try:
+        completed = subprocess.run(probe, capture_output=True, text=True, check=False, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        raise ValueError(not_python) from None
+    if completed.returncode != 0 or not completed.stdout.strip().isdigit():
+        raise ValueError(not_python)
+    return path
+
+
+def check_options(*, peer_python: str | Path | None) -> None:
+    """Check ``--peer-python`` before anything runs (:func:`check_interpreter`)."""
+    check_interpreter(peer_python or DEFAULT_PEER_PYTHON)
 
 
 def bench_peer(seconds: float = 3.0, peer_python: str | Path | None = None) -> dict[str, Any]:

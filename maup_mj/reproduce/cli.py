@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 
 import maup_mj.reproduce
+from maup_mj.atomic import refuse_existing
+from maup_mj.cli_common import add_overwrite_argument
 from maup_mj.distributed import add_executor_arguments
 from maup_mj.distributed.executors import find_finished
 from maup_mj.reproduce.budgets import (
@@ -17,6 +19,10 @@ from maup_mj.reproduce.budgets import (
 )
 from maup_mj.reproduce.plan import training_plan
 from maup_mj.reproduce.run import run_reproduce
+
+DEFAULT_OUT = Path("reports/paper")
+QUICK_OUT = Path("runs/paper-quick")
+"""Default report folder of the quick budget (its numbers must not replace the report)."""
 
 
 def _description() -> str:
@@ -43,20 +49,26 @@ def add_reproduce_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="same as --budget quick: tiny budgets for tests (seconds; numbers not meaningful)",
+        help="same as --budget quick: tiny budgets for tests (seconds; numbers not meaningful; "
+        f"report in {QUICK_OUT} unless --out is given)",
     )
     parser.add_argument(
         "--backend",
         choices=list(BACKEND_CHOICES),
         default="both",
-        help="figures for the kinematic backend, the MuJoCo backend or both; training is "
-        "always kinematic (default %(default)s)",
+        help="figures for the kinematic backend, the MuJoCo backend or both; stage 1 trains on "
+        "the kinematic model, and with mujoco stage 2 also trains on physics (Figs. 3-5, "
+        "Table II) (default %(default)s)",
     )
     parser.add_argument(
         "--out",
         type=Path,
-        default=Path("reports/paper"),
-        help="report folder: CSV, PNG, README.md (default %(default)s)",
+        default=None,
+        help=f"report folder: CSV, PNG, README.md (default {DEFAULT_OUT}; with --quick "
+        f"{QUICK_OUT})",
+    )
+    add_overwrite_argument(
+        parser, target="--out (the report; its timing_history.csv is kept and extended)"
     )
     parser.add_argument(
         "--work",
@@ -73,7 +85,8 @@ def add_reproduce_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--dry-run",
         action="store_true",
-        help="list the training trials (stage 1) and whether they are done; run nothing",
+        help="list the training trials of stage 1 and whether they are done; run nothing "
+        "(stage 2 is planned from stage 1's results, so it is not listed)",
     )
     add_executor_arguments(parser)
     parser.set_defaults(func=_run_reproduce)
@@ -102,9 +115,14 @@ def _dry_run(budget: Budget, work: Path) -> int:
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
+    if args.quick and args.budget not in ("default", "quick"):
+        raise ValueError(f"--quick and --budget {args.budget} exclude each other: drop one")
     budget = get_budget("quick" if args.quick else args.budget)
     backends = selected_backends(args.backend)
     work = args.work or Path("runs") / f"reproduce-{budget.name}"
     if args.dry_run:
         return _dry_run(budget, work)
+    if args.out is None:
+        args.out = QUICK_OUT if budget.name == "quick" else DEFAULT_OUT
+    refuse_existing(args.out, overwrite=args.overwrite)
     return run_reproduce(budget, backends, args.out, work, args, _command_line(args, budget))

@@ -8,7 +8,14 @@ import sys
 from pathlib import Path
 
 from maup_mj import atomic
-from maup_mj.cli_common import positive_int, print_json
+from maup_mj.atomic import refuse_existing
+from maup_mj.cli_common import (
+    add_overwrite_argument,
+    add_progress_argument,
+    positive_int,
+    print_json,
+    progress_from_args,
+)
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES
 from maup_mj.mujoco_arguments import physics_threads_cap
 from maup_mj.params import FITTED_POWER_FILE, POWER_SETS
@@ -17,6 +24,8 @@ from maup_mj.validation import ladder as ladder_module
 from maup_mj.validation.ladder_report import write_ladder_report
 
 DEFAULT_OUT = Path("reports/energy-validation")
+QUICK_OUT = Path("runs/energy-validation-quick")
+"""Default --out of --quick (a pipeline check must not replace the full report)."""
 
 
 def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
@@ -54,9 +63,12 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_OUT,
-        help="output folder for README.md, PNGs, CSVs and calibrated_energy.json (default "
-        "%(default)s)",
+        default=None,
+        help=f"output folder for README.md, PNGs, CSVs and calibrated_energy.json (default "
+        f"{DEFAULT_OUT}; with --quick {QUICK_OUT})",
+    )
+    add_overwrite_argument(
+        parser, target="--out, --calibration-out and the file --fit-params writes"
     )
     parser.add_argument(
         "--calibration-out",
@@ -78,7 +90,7 @@ def add_validate_energy_command(subparsers: argparse._SubParsersAction) -> None:
         help="at most this many physics threads per backend (default: the cores available, "
         "capped by $MAUP_MJ_PHYSICS_THREADS; results do not depend on it)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    add_progress_argument(parser)
     parser.add_argument(
         "--json",
         action="store_true",
@@ -110,7 +122,9 @@ def _validate_energy(args: argparse.Namespace) -> int:
     ladder_settings = (
         ladder_module.LadderSettings.quick() if args.quick else ladder_module.LadderSettings()
     )
+    out, calibration_out = _outputs(args)
     if args.fit_params:
+        refuse_existing(FITTED_POWER_FILE, overwrite=args.overwrite, option="--fit-params")
         command = "maup-mj validate-energy --fit-params" + (" --quick" if args.quick else "")
         record = ladder_module.fitted_params_record(ladder_settings, command)
         atomic.write_json(FITTED_POWER_FILE, record)
@@ -120,21 +134,20 @@ def _validate_energy(args: argparse.Namespace) -> int:
         )
         return 0
     if args.json:
+        if args.out is not None:
+            refuse_existing(out, overwrite=args.overwrite)
         ladder = ladder_module.run_ladder(ladder_settings)
-        if args.out != DEFAULT_OUT:
-            write_ladder_report(ladder, args.out, _ladder_command(args))
+        if args.out is not None:
+            write_ladder_report(ladder, out, _ladder_command(args, out))
         print_json(ladder["summary"])
         return 0
+    refuse_existing(out, overwrite=args.overwrite)
+    if calibration_out is not None:
+        refuse_existing(calibration_out, overwrite=args.overwrite, option="--calibration-out")
     if args.quick:
         settings = ValidationSettings.quick_check(args.params, args.rotor_speed)
     else:
         settings = ValidationSettings(power_set=args.params, rotor_speed_mode=args.rotor_speed)
-    if args.no_calibration_out:
-        calibration_out = None
-    elif args.calibration_out is not None:
-        calibration_out = args.calibration_out
-    else:
-        calibration_out = None if args.quick else calibration_path(args.params, args.rotor_speed)
     command = "maup-mj validate-energy " + " ".join(
         shlex.quote(part)
         for part in (
@@ -144,20 +157,20 @@ def _validate_energy(args: argparse.Namespace) -> int:
             "--rotor-speed",
             args.rotor_speed,
             "--out",
-            args.out.as_posix(),
+            out.as_posix(),
         )
     )
     outcome = run_validation(
         settings,
-        args.out,
+        out,
         calibration_out=calibration_out,
-        progress=not args.no_progress,
+        progress=progress_from_args(args),
         command=command,
     )
     ladder = ladder_module.run_ladder(ladder_settings)
-    write_ladder_report(ladder, args.out, _ladder_command(args))
-    print(f"energy validation written to {args.out / 'README.md'} ({outcome.wall_s:.1f} s)")
-    print(f"energy-validation ladder written to {args.out / 'LADDER.md'}")
+    write_ladder_report(ladder, out, _ladder_command(args, out))
+    print(f"energy validation written to {out / 'README.md'} ({outcome.wall_s:.1f} s)")
+    print(f"energy-validation ladder written to {out / 'LADDER.md'}")
     if outcome.calibration_file is not None:
         print(f"calibrated coefficients written to {outcome.calibration_file}")
     for check in outcome.checks:
@@ -169,8 +182,26 @@ def _validate_energy(args: argparse.Namespace) -> int:
     return 0
 
 
-def _ladder_command(args: argparse.Namespace) -> str:
+def _ladder_command(args: argparse.Namespace, out: Path) -> str:
     parts = ["maup-mj validate-energy", *(["--quick"] if args.quick else [])]
     if args.json:
         parts.append("--json")
-    return " ".join([*parts, "--out", shlex.quote(args.out.as_posix())])
+    return " ".join([*parts, "--out", shlex.quote(out.as_posix())])
+
+
+def _outputs(args: argparse.Namespace) -> tuple[Path, Path | None]:
+    """The report folder and the coefficient file (None: none) of the run.
+
+    Raises:
+        ValueError: --calibration-out together with --no-calibration-out.
+    """
+    out = args.out if args.out is not None else QUICK_OUT if args.quick else DEFAULT_OUT
+    if args.no_calibration_out:
+        if args.calibration_out is not None:
+            raise ValueError(
+                "--calibration-out and --no-calibration-out exclude each other: drop one"
+            )
+        return out, None
+    if args.calibration_out is not None:
+        return out, args.calibration_out
+    return out, None if args.quick else calibration_path(args.params, args.rotor_speed)

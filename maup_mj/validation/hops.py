@@ -17,6 +17,7 @@ from tqdm.auto import tqdm
 from maup_mj.backend import SlotResult
 from maup_mj.energy import propulsion_power_w, slot_energy_j
 from maup_mj.mujoco_backend import MujocoBackend
+from maup_mj.progress import show_progress
 from maup_mj.validation.flight import FlightTrace, TraceRecorder
 from maup_mj.validation.ladder import fly_offsets
 from maup_mj.validation.level_flight import eq4_terms_w
@@ -33,8 +34,10 @@ OBSERVER_PERIOD_S = 0.02
 """Sampling period of the measured speed profile in E3 [s] (10 physics steps)."""
 
 
-def _progress(iterable: Iterable, total: int, desc: str, enabled: bool) -> Iterable:
-    return tqdm(iterable, total=total, desc=desc, unit="case", disable=not enabled, leave=False)
+def _progress(iterable: Iterable, total: int, desc: str, enabled: bool | None) -> Iterable:
+    """``iterable`` under a progress bar (``enabled`` None: :func:`show_progress`'s rule)."""
+    disable = not show_progress(enabled)
+    return tqdm(iterable, total=total, desc=desc, unit="case", disable=disable, leave=False)
 
 
 def run_hop_trace(

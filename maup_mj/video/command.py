@@ -5,11 +5,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from maup_mj.atomic import refuse_existing
 from maup_mj.cli_common import (
+    add_overwrite_argument,
     add_physics_arguments,
+    add_progress_argument,
     add_scenario_arguments,
     config_from_args,
     physics_kwargs,
+    progress_from_args,
     seed_argument,
 )
 from maup_mj.video.episode import render_episode
@@ -29,6 +33,7 @@ def add_render_command(subparsers: argparse._SubParsersAction) -> None:
     )
     _add_episode_arguments(parser)
     _add_video_arguments(parser)
+    add_progress_argument(parser)
     # The highway arena holds every drone in one MuJoCo model: one chunk, so no --threads.
     add_physics_arguments(parser, threads=False)
     add_scenario_arguments(parser)
@@ -53,7 +58,7 @@ def _add_episode_arguments(parser: argparse.ArgumentParser) -> None:
         "--seed",
         type=seed_argument,
         default=0,
-        help="seed (>= 0) of start positions, policy and traffic",
+        help="seed (>= 0) of start positions, policy and traffic (default %(default)s)",
     )
     parser.add_argument(
         "--out",
@@ -61,6 +66,7 @@ def _add_episode_arguments(parser: argparse.ArgumentParser) -> None:
         default=Path("videos/eval/eval.mp4"),
         help="output MP4 path; the JSON summary is written beside it (default %(default)s)",
     )
+    add_overwrite_argument(parser, target="--out (the MP4, its JSON) and --frames")
 
 
 def _add_video_arguments(parser: argparse.ArgumentParser) -> None:
@@ -115,6 +121,10 @@ def _add_video_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_render_command(args: argparse.Namespace) -> int:
+    for path, option in ((args.out, "--out"), (args.out.with_suffix(".json"), "--out")):
+        refuse_existing(path, overwrite=args.overwrite, option=option)
+    if args.frames is not None:
+        refuse_existing(args.frames, overwrite=args.overwrite, option="--frames")
     settings = VideoSettings(
         fps=args.fps,
         speedup=args.speedup,
@@ -136,6 +146,7 @@ def _run_render_command(args: argparse.Namespace) -> int:
         frames_dir=args.frames,
         start=args.start,
         backend_kwargs=physics_kwargs(args),
+        progress=progress_from_args(args),
     )
     print(
         f"wrote {summary['video']} ({summary['frames']} frames, "

@@ -25,6 +25,7 @@ from maup_mj.controllers.rotation import quaternion_to_matrix
 from maup_mj.energy import slot_energy_j
 from maup_mj.monitoring import TrafficMonitor
 from maup_mj.params import MAUPConfig, ScenarioParams
+from maup_mj.progress import show_progress
 from maup_mj.registry import load_policy
 from maup_mj.rendering import camera_names, select_gl_backend
 from maup_mj.scene import build_highway_arena
@@ -158,7 +159,7 @@ class _Request:
     summary_path: Path
     frames_path: Path | None
     seed: int
-    progress: bool
+    progress: bool | None
     gl_backend: str
     start: str
 
@@ -184,7 +185,7 @@ def render_episode(
     seed: int = 0,
     settings: VideoSettings | None = None,
     frames_dir: Path | str | None = None,
-    progress: bool = True,
+    progress: bool | None = True,
     start: str = "random",
     backend_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
@@ -197,7 +198,8 @@ def render_episode(
         seed: Seeds the start positions, the policy and the traffic.
         settings: Video settings; default :class:`VideoSettings()`.
         frames_dir: If given, every frame is also written there as ``frame_NNNNNN.png``.
-        progress: Show a tqdm progress bar.
+        progress: Show a tqdm progress bar (None: when stderr is a terminal and CI is unset,
+            :func:`maup_mj.progress.show_progress`).
         start: "random" (the task's seeded start positions) or "road" (UAVs evenly spaced
             along the road centre line, so the downward cameras see traffic from the start).
         backend_kwargs: Extra keyword arguments for the MuJoCo backend.
@@ -249,7 +251,7 @@ def _run_episode(env: Any, request: _Request) -> dict[str, Any]:
         total=plan.n_frames,
         desc=f"render {request.policy.name}",
         unit="frame",
-        disable=not request.progress,
+        disable=not show_progress(request.progress),
     )
     sink = VideoSink(
         request.out_path, plan.layout.frame_size, settings.fps, crf=settings.crf,
