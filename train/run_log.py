@@ -153,8 +153,9 @@ class RunLogs:
             if isinstance(row[key], int | float):
                 self.writer.add_scalar(f"train/{key}", row[key], row["episode"])
         self.bar.update(worlds)
+        # "ratio" is against eq. 5's bound, also on MuJoCo (where the physics bound is lower).
         self.bar.set_postfix(
-            ratio=f"{row['ratio']:.4f}", out=row["out_of_area"], noise=f"{noise_std:.3f}"
+            eq5_ratio=f"{row['ratio']:.4f}", out=row["out_of_area"], noise=f"{noise_std:.3f}"
         )
 
     def log_evaluation(self, record: dict[str, Any]) -> None:
