@@ -299,9 +299,10 @@ def test_tensorboard_logging(tmp_path: Path) -> None:
     assert [row["episode"] for row in train_rows] == [4.0, 8.0]  # two rounds of 4 worlds
     eval_rows = read_csv_rows(Path(args.out) / "eval.csv")
     assert eval_rows  # the final evaluation
+    assert "physics_ratio" not in eval_rows[0]  # MuJoCo evaluations only
     for prefix, rows, keys in (
         ("train", train_rows, TRAIN_SCALARS),
-        ("eval", eval_rows, EVAL_SCALARS),
+        ("eval", eval_rows, [key for key in EVAL_SCALARS if key in eval_rows[0]]),
     ):
         for key in keys:
             tag = f"{prefix}/{key}"

@@ -72,3 +72,12 @@ def test_best_checkpoint_ranks_staying_longer_above_leaving_early() -> None:
     assert improves_on(stayed, left_late)
     assert improves_on({**stayed, "ratio": 1.2}, stayed)  # same UAVs and slots: the ratio
     assert not improves_on(stayed, {"out_of_area": 0, "ratio": 1.3})  # a best of old logs
+
+
+def test_a_physics_run_logs_the_ratio_to_the_physics_bound(tmp_path: Path) -> None:
+    from maup_mj.reporting import read_csv_rows
+
+    train(tiny_args(tmp_path, backend="mujoco", episodes=2, worlds=2, eval_episodes=2, slots=3))
+    (row,) = read_csv_rows(tmp_path / "eval.csv")
+    # The same energy over the lower of the two bounds: the physics one (149 W hover).
+    assert row["physics_ratio"] > row["ratio"] > 0.0

@@ -25,8 +25,16 @@ from maup_mj.params import MAUPConfig
 if TYPE_CHECKING:
     from maup_mj.train.train_args import Args
 
-EVAL_LOG_KEYS = ("energy_j", "ratio", "ratio_per_slot", "out_of_area", "slots_flown")
-"""Values of an evaluation that a training run logs to eval.csv (with the episode)."""
+EVAL_LOG_KEYS = (
+    "energy_j",
+    "ratio",
+    "ratio_per_slot",
+    "out_of_area",
+    "slots_flown",
+    "physics_ratio",
+)
+"""Values of an evaluation that a training run logs to eval.csv (with the episode); ``ratio``
+is against eq. 5's bound, ``physics_ratio`` (MuJoCo only) against the physics bound."""
 
 
 # --------------------------------------------------------------------- training rounds

@@ -75,8 +75,9 @@ class _NoWriter:
 
 LEARNER_METRICS = ("critic_loss", "actor_loss", "q_mean", "target_mean")
 """Learner metrics of train.csv, empty until the learner has made an update."""
-EVAL_SCALARS = ("energy_j", "ratio", "out_of_area")
-"""Evaluation values written to TensorBoard (eval.csv holds these and more)."""
+EVAL_SCALARS = ("energy_j", "ratio", "out_of_area", "physics_ratio")
+"""Evaluation values written to TensorBoard when the evaluation has them (eval.csv holds
+these and more; ``physics_ratio`` exists on MuJoCo only)."""
 
 
 def round_row(
@@ -162,7 +163,8 @@ class RunLogs:
         """Append an evaluation record (with its ``episode``)."""
         self.evaluation.write(record)
         for key in EVAL_SCALARS:
-            self.writer.add_scalar(f"eval/{key}", record[key], record["episode"])
+            if key in record:
+                self.writer.add_scalar(f"eval/{key}", record[key], record["episode"])
 
     def close(self) -> None:
         """Close the bar and the writer (the CSV files are complete after every row)."""
