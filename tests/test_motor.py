@@ -28,6 +28,7 @@ from maup_mj.motor import (
 DT = 0.002  # the 500 Hz physics step
 HOVER_OMEGA = 500.0  # [rad/s]
 HOVER_TORQUE = 0.10  # [N m]
+SHIPPED_INERTIA = load_motor_params().rotor_inertia_kgm2  # [kg m^2], the data file's J
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +202,8 @@ def test_freewheeling_esc_never_drives_negative_current(params: MotorParams) -> 
 
 
 @pytest.mark.parametrize("dt", [1e-4, DT, 0.01, 0.05])
-@pytest.mark.parametrize("inertia", [1.27e-4, 2.55e-4, 4.08e-4])
+# The 15x5 carbon propeller's estimate (docs/motor.md: extremes and middle) and the shipped J.
+@pytest.mark.parametrize("inertia", [1.27e-4, 2.55e-4, 4.08e-4, SHIPPED_INERTIA])
 def test_speed_steps_are_monotone_without_overshoot(
     params: MotorParams, dt: float, inertia: float
 ) -> None:
@@ -224,7 +226,7 @@ def time_to_settle(omega: np.ndarray, start: float, tolerance: float) -> float:
 
 
 def test_small_step_settles_within_five_time_constants(params: MotorParams) -> None:
-    # 10 rad/s asks ~18 A: below the 30 A limit, so the linear loop (tau_s = 5 ms) acts.
+    # 10 rad/s asks ~27 A: below the 30 A limit, so the linear loop (tau_s = 5 ms) acts.
     packed = params.packed()
     omega = run(packed, 500.0, 510.0, 0.3)[:, 0]
     assert omega.max() <= omega[-1] + 1e-9
@@ -237,6 +239,44 @@ def test_large_step_is_current_limited_and_settles_in_tens_of_ms(params: MotorPa
     assert rows[0, 1] == pytest.approx(params.max_current_a)
     assert rows[:, 0].max() <= rows[-1, 0] + 1e-9
     assert time_to_settle(rows[:, 0], 400.0, 0.01) <= 0.08
+
+
+def test_documented_gain_droop_and_time_constant(params: MotorParams, packed) -> None:
+    """K_p, the hover droop and the mechanical time constant quoted in docs/motor.md."""
+    assert packed.speed_gain == pytest.approx(3.53, abs=0.005)
+    assert speed_droop(HOVER_TORQUE, packed) == pytest.approx(1.19, abs=0.005)
+    assert params.mechanical_time_constant_s == pytest.approx(0.050, abs=0.0005)
+
+
+# docs/motor.md's step-response table: (start, command) -> 90 % and 99 % times [ms], peak
+# phase current [A], at DT with the quadratic load, for the shipped constants.
+DOCUMENTED_STEP_RESPONSES = [
+    ((500.0, 510.0), (14, 28, 27.4)),
+    ((400.0, 500.0), (62, 76, 30.0)),
+    ((500.0, 300.0), (96, 110, -30.0)),
+    ((300.0, 700.0), (254, 286, 30.0)),
+    ((0.0, 500.0), (286, 318, 30.0)),
+]
+
+
+@pytest.mark.parametrize(("step", "documented"), DOCUMENTED_STEP_RESPONSES)
+def test_step_responses_match_the_documented_table(
+    packed: MotorConstants, step: tuple[float, float], documented: tuple[int, int, float]
+) -> None:
+    start, command = step
+    rows = run(packed, start, command, 1.5)
+    omega = rows[:, 0]
+    peak = rows[np.argmax(np.abs(rows[:, 1])), 1]
+    computed = (
+        round(time_to_settle(omega, start, 0.10) * 1e3),
+        round(time_to_settle(omega, start, 0.01) * 1e3),
+        round(float(peak), 1),
+    )
+    assert computed == documented
+    if command > start:  # no overshoot
+        assert omega.max() <= omega[-1] + 1e-9
+    else:
+        assert omega.min() >= omega[-1] - 1e-9
 
 
 def test_lower_bus_voltage_limits_top_speed(packed: MotorConstants) -> None:
