@@ -107,7 +107,7 @@ policy: physics-policies
 		|| exit 1; \
 	done
 
-# Physics-trained Tiny MAUP at V = 10, 15 and 20 m/s (issue "trained and pruned on physics"),
+# Physics-trained Tiny MAUP at V = 10, 15 and 20 m/s,
 # each from random initialisation on the MuJoCo backend (default physics: bemt rotor, stop
 # waypoints, M = 2, T = 200, 8 parallel worlds on every core), pruned to 80 % with MuJoCo
 # fine-tuning; beside it a kinematic-trained, pruned Tiny MAUP with the same budget shape.

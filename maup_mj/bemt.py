@@ -49,14 +49,13 @@ from maup_mj import numba_cache
 from maup_mj import propeller as propeller_module
 from maup_mj.induced_velocity import induced_velocity
 from maup_mj.numba_cache import INLINED_OPTIONS, drop_stale_cache
+from maup_mj.params import SEA_LEVEL_AIR_DENSITY_KGPM3
 from maup_mj.propeller import Propeller, PropellerGeometry, polar_at
 
 # The solver calls numba functions of these modules; the lookup compiles with INLINED_OPTIONS.
 drop_stale_cache(
     __file__, [induced_velocity_module.__file__, propeller_module.__file__, numba_cache.__file__]
 )
-
-SEA_LEVEL_DENSITY_KGPM3 = 1.225
 
 
 # ---------------------------------------------------------------------------------------------
@@ -350,7 +349,7 @@ def solve_bemt(
     omega_radps: np.ndarray | float,
     v_perp_mps: np.ndarray | float,
     v_par_mps: np.ndarray | float,
-    air_density_kgpm3: np.ndarray | float = SEA_LEVEL_DENSITY_KGPM3,
+    air_density_kgpm3: np.ndarray | float = SEA_LEVEL_AIR_DENSITY_KGPM3,
     *,
     n_radial: int = 40,
     n_azimuth: int = 24,
@@ -415,7 +414,7 @@ def solve_coefficients(
     mu_z: np.ndarray | float,
     mu_x: np.ndarray | float,
     tip_speed_mps: float,
-    air_density_kgpm3: float = SEA_LEVEL_DENSITY_KGPM3,
+    air_density_kgpm3: float = SEA_LEVEL_AIR_DENSITY_KGPM3,
     **solver_options: int | bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(C_T, C_Q, C_H) at ``mu_z = V_perp/(Omega R)``, ``mu_x = V_par/(Omega R)``.
@@ -478,7 +477,7 @@ class HoverPoint:
 def hover_point(
     propeller: Propeller,
     thrust_n: float,
-    air_density_kgpm3: float = SEA_LEVEL_DENSITY_KGPM3,
+    air_density_kgpm3: float = SEA_LEVEL_AIR_DENSITY_KGPM3,
     **solver_options: int | bool,
 ) -> HoverPoint:
     """Rotor speed, torque, power and figure of merit giving ``thrust_n`` [N] in still air.

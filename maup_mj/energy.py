@@ -27,6 +27,16 @@ def propulsion_power_w(speed_mps: np.ndarray | float, power: PowerParams) -> np.
     v = np.asarray(speed_mps, dtype=float)
     if np.any(v < 0) or not np.all(np.isfinite(v)):
         raise ValueError(f"speed_mps must be finite and >= 0, got {speed_mps!r}")
+    blade, induced, parasite = eq4_terms_w(v, power)
+    return blade + induced + parasite
+
+
+def eq4_terms_w(
+    speed_mps: np.ndarray | float, power: PowerParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three terms of eq. 4 [W]: blade profile, induced and parasite power, each the
+    shape of ``speed_mps`` [m/s] (their sum is :func:`propulsion_power_w`)."""
+    v = np.asarray(speed_mps, dtype=float)
     v2 = v * v
     v0_2 = power.mean_induced_velocity_mps**2
     blade = power.blade_profile_power_w * (1.0 + 3.0 * v2 / power.tip_speed_mps**2)
@@ -42,7 +52,7 @@ def propulsion_power_w(speed_mps: np.ndarray | float, power: PowerParams) -> np.
         * v2
         * v
     )
-    return blade + induced + parasite
+    return blade, induced, parasite
 
 
 def flight_time_s(distance_m: np.ndarray | float, speed_mps: float, slot_s: float) -> np.ndarray:

@@ -160,7 +160,7 @@ class MAUPParallelEnv(RendersWorld, ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         unknown = [a for a in actions if a not in self.possible_agents]
         done = [a for a in actions if a in self.possible_agents and a not in self.agents]
-        if done:  # issue 12: an action for an agent that has left is a caller error
+        if done:  # an action for an agent that has left is a caller error
             raise ValueError(f"actions given for agents that are done {done}; live: {self.agents}")
         if missing or unknown:
             raise ValueError(

@@ -90,7 +90,7 @@ def evaluate(
     result = _summarise(tally, policy, config, backend, episodes, seed, bound)
     if backend == "mujoco":
         result.update(_physics_bound_entries(config, backend_kwargs, result["energy_j"]))
-    check_result(result, "evaluation result")  # no NaN / inf leaves (issue 12)
+    check_result(result, "evaluation result")  # no NaN / inf leaves an evaluation
     return result
 
 

@@ -49,7 +49,7 @@ RPM_PER_RADPS = 60.0 / (2.0 * math.pi)
 FRICTION_RAMP_RADPS = 1.0
 """Speed [rad/s] below which the no-load loss torque ``K_t I0`` (and its feedforward) fades
 linearly to zero, so a stopped rotor commanded to zero neither turns backwards nor draws
-current. Far below any flight speed (hover ~500 rad/s)."""
+current. Far below any flight speed (the APC 16x8E hovers at 259 rad/s)."""
 
 
 class MotorConstants(NamedTuple):

@@ -26,6 +26,10 @@ from typing import Literal, get_args
 STANDARD_GRAVITY = 9.80665
 """m/s^2. Used only to derive the nominal vehicle mass from the 20 N weight of Table I;
 simulations take gravity from the compiled MuJoCo model."""
+SEA_LEVEL_AIR_DENSITY_KGPM3 = 1.225
+"""Air density rho [kg/m^3] of the ICAO standard atmosphere at sea level (ICAO Doc 7488,
+Manual of the ICAO Standard Atmosphere); Table I of the paper uses the same value. The
+power sets' default and the density the bemt rotor table is solved at."""
 
 ROTOR_MODELS: tuple[str, ...] = ("bemt", "momentum-fixed-pitch", "momentum-constant-speed")
 """Rotor models of the MuJoCo backend (docs/physics.md): ``bemt``, the vehicle's fixed-pitch
@@ -133,7 +137,7 @@ class PowerParams:
     mean_induced_velocity_mps: float = 4.03
     fuselage_drag_ratio: float = 0.6
     rotor_solidity: float = 0.05
-    air_density_kgpm3: float = 1.225
+    air_density_kgpm3: float = SEA_LEVEL_AIR_DENSITY_KGPM3
     rotor_disc_area_m2: float = 0.503
     tip_speed_mps: float = 120.0
     induced_power_factor: float = 1.1

@@ -21,6 +21,8 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_PROPELLER_FILE = DATA_DIR / "propeller_apc_16x8e.json"
 INCH_M = 0.0254
 SEA_LEVEL_KINEMATIC_VISCOSITY_M2PS = 1.4607e-5
+"""Kinematic viscosity of air [m^2/s] in the ICAO standard atmosphere at sea level:
+mu / rho = 1.7894e-5 / 1.225 (ICAO Doc 7488); the fallback when a propeller file gives none."""
 
 
 @dataclass(frozen=True)
@@ -202,7 +204,7 @@ class Propeller:
 
     geometry: PropellerGeometry
     airfoil: AirfoilPolar
-    kinematic_viscosity_m2ps: float = 1.4607e-5
+    kinematic_viscosity_m2ps: float = SEA_LEVEL_KINEMATIC_VISCOSITY_M2PS
     source_file: str = ""
 
     @property

@@ -4,7 +4,7 @@ One :class:`Propulsion` holds what the compiled slot loop needs to fly the blade
 rotor on its motor: the rotor coefficient table of the propeller
 (:mod:`maup_mj.rotor_table`), the packed motor + ESC constants (:mod:`maup_mj.motor`) and the
 static hover point. Building the
-table solves the blade-element model on a 101 x 57 grid (tens of seconds), so tables are
+table solves the blade-element model on a 101 x 113 grid (tens of seconds), so tables are
 cached in memory and on disk (``$MAUP_MJ_CACHE`` or ``~/.cache/maup-mj``), keyed by a hash of
 the propeller file, the grid and the solver version; the disk copy is written to a temporary
 file and renamed, so an interrupted build never leaves a corrupt cache.

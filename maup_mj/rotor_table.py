@@ -18,12 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from maup_mj.bemt import (
-    SEA_LEVEL_DENSITY_KGPM3,
     hover_point,
     rotor_loads_from_table,
     solve_bemt,
     solve_coefficients,
 )
+from maup_mj.params import SEA_LEVEL_AIR_DENSITY_KGPM3
 from maup_mj.propeller import Propeller
 
 
@@ -137,11 +137,13 @@ DEFAULT_MU_X_RANGE = (0.0, 1.4)
 DEFAULT_N_MU_Z = 101
 DEFAULT_N_MU_X = 113
 DEFAULT_REFERENCE_THRUST_N = 5.0
+"""Thrust [N] of the hover point the table is solved around: W / 4 of the vehicle (20 N of
+Table I; tied to the MJCF by tests/test_bemt.py)."""
 
 
 def build_rotor_table(
     propeller: Propeller,
-    air_density_kgpm3: float = SEA_LEVEL_DENSITY_KGPM3,
+    air_density_kgpm3: float = SEA_LEVEL_AIR_DENSITY_KGPM3,
     *,
     reference_omega_radps: float | None = None,
     mu_z_range: tuple[float, float] = DEFAULT_MU_Z_RANGE,

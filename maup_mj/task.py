@@ -135,7 +135,7 @@ class BatchedMAUPEnv:
         self.config = config or MAUPConfig()
         scenario = self.config.scenario
         self.backend_name = backend
-        check_backend_limits(self.config, backend, backend_kwargs)  # speed, wind (issue 12)
+        check_backend_limits(self.config, backend, backend_kwargs)  # speed, wind
         self.backend = make_backend(backend, self.config, n_worlds, **(backend_kwargs or {}))
         self.monitor = monitor
         self.n_worlds = n_worlds
@@ -350,7 +350,7 @@ class BatchedMAUPEnv:
         info["reward_boundary"] = reward_boundary
         reward = reward_energy + reward_boundary
         observations = self._observe()
-        # No NaN / inf leaves the task (issue 12): name the step, world and UAV.
+        # No NaN / inf leaves the task: name the step, world and UAV.
         check_step(self._slot, {"energy_j": energy, "reward": reward, "observation": observations})
         return observations, self._state(), reward, terminated, truncated, info
 

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
 import pytest
 
 from maup_mj import bemt, induced_velocity, rotor_table
+from maup_mj.params import SEA_LEVEL_AIR_DENSITY_KGPM3
 from maup_mj.propeller import Propeller, load_propeller
 from maup_mj.validation import rotor_checks
 
-RHO = bemt.SEA_LEVEL_DENSITY_KGPM3
+RHO = SEA_LEVEL_AIR_DENSITY_KGPM3
 # Stated interpolation error of the default grid steps at the reference rotor speed (docs/rotor.md),
 # in % of the hover thrust / torque.
 TABLE_THRUST_ERROR_PCT = 2.0
@@ -213,3 +215,20 @@ def test_lookup_is_callable_from_compiled_code(small_table, hover) -> None:
     zeros = np.zeros(4)
     total = four_rotor_thrust(*small_table.arrays(), omega, zeros, zeros, RHO, small_table.radius_m)
     assert total == pytest.approx(4.0 * hover.thrust_n, rel=1e-6)
+
+
+def test_table_and_check_literals_are_the_vehicles_hover_point() -> None:
+    """The rotor table's reference thrust is the vehicle's hover thrust W / 4, and the UIUC
+    check's hover speed (its in-range selection) is the propeller's hover speed, rounded:
+    literals kept so that the table and the check's point selection stay fixed, tied to
+    the vehicle here (a consistency check)."""
+    from maup_mj.vehicle import load_quadrotor_model, read_vehicle
+
+    vehicle = read_vehicle(load_quadrotor_model())
+    assert rotor_table.DEFAULT_REFERENCE_THRUST_N == pytest.approx(vehicle.hover_thrust_n, rel=1e-6)
+    hover = bemt.hover_point(load_propeller(), vehicle.hover_thrust_n, RHO)
+    hover_rpm = hover.omega_radps * 60.0 / (2.0 * math.pi)
+    default_rpm = (
+        inspect.signature(rotor_checks.measured_coefficient_check).parameters["hover_rpm"].default
+    )
+    assert default_rpm == pytest.approx(hover_rpm, rel=2e-3)

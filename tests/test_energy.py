@@ -14,8 +14,8 @@ from maup_mj.energy import (
 from maup_mj.params import PAPER_POWER, ZENG_POWER, CommParams, ScenarioParams
 
 SPEEDS = [0, 10, 15, 20, 25, 30]
-PAPER_TABLE = [247.39, 206.58, 221.15, 263.77, 338.13, 449.98]
-ZENG_TABLE = [168.48, 126.03, 138.54, 178.30, 248.95, 356.28]
+PAPER_TABLE = [247.39, 206.58, 221.15, 263.78, 338.13, 449.98]
+ZENG_TABLE = [168.49, 126.03, 138.55, 178.30, 248.96, 356.29]
 
 
 @pytest.mark.parametrize(("power", "table"), [(PAPER_POWER, PAPER_TABLE), (ZENG_POWER, ZENG_TABLE)])

@@ -1,4 +1,4 @@
-"""Gymnasium and PettingZoo conventions of the environment views (issue 11): registration,
+"""Gymnasium and PettingZoo conventions of the environment views: registration,
 module factories, spaces dicts, action validation, seeding generators, rendering, the
 native vector environment and the parameter-sharing mode ``done_agents="keep"``."""
 

@@ -1,4 +1,4 @@
-"""Baselines and the eval command against the closed-form optimum (issue acceptance)."""
+"""Baselines and the eval command against the closed-form optimum."""
 
 import json
 

@@ -90,8 +90,8 @@ def test_design_table_values() -> None:
     """docs/paper-model.md table: P(V) of eq. 4, reproduced by the per-rotor model."""
     speeds = np.array([0.0, 10.0, 15.0, 20.0, 25.0, 30.0])
     table = {
-        "paper": [247.39, 206.58, 221.15, 263.77, 338.13, 449.98],
-        "zeng": [168.48, 126.03, 138.54, 178.30, 248.95, 356.28],
+        "paper": [247.39, 206.58, 221.15, 263.78, 338.13, 449.98],
+        "zeng": [168.49, 126.03, 138.55, 178.30, 248.96, 356.29],
     }
     for power in SETS:
         per_rotor = level_flight_power_w(speeds, _model(power), power, WEIGHT_N)

@@ -25,7 +25,7 @@ from maup_mj.train.checkpoint import build_actor, checkpoint_config
 from maup_mj.train.quantisation import QuantisedLayer, quantise_member
 from maup_mj.train.size import index_bytes
 
-from maup_mj import atomic  # reliability (issue 12): atomic file output
+from maup_mj import atomic  # atomic file output
 from maup_mj.task import POSITION_OBS_LIMIT, VELOCITY_OBS_LIMIT
 
 LAYOUTS = ("dense", "csr")
@@ -273,8 +273,8 @@ def export_c(
     out_dir.mkdir(parents=True, exist_ok=True)
     header_path = out_dir / values["header"]
     source_path = out_dir / f"{prefix}actor.c"
-    atomic.write_text(header_path, C_HEADER.format(**values))  # reliability (issue 12)
-    atomic.write_text(source_path, C_SOURCE.format(**values))  # reliability (issue 12)
+    atomic.write_text(header_path, C_HEADER.format(**values))
+    atomic.write_text(source_path, C_SOURCE.format(**values))
     return {
         "uav": uav,
         "header": str(header_path),

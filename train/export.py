@@ -34,7 +34,7 @@ from maup_mj.train.c_export import LAYOUTS, export_c
 from maup_mj.train.checkpoint import build_actor, load_checkpoint, save_checkpoint
 from torch import nn
 
-from maup_mj import atomic  # reliability (issue 12): atomic file output
+from maup_mj import atomic  # atomic file output
 
 FORMATS = ("onnx", "c", "policy")
 """'onnx' and 'c' export actors per UAV; 'policy' writes one deployable checkpoint (actors

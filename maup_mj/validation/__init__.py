@@ -1,4 +1,4 @@
-"""Energy validation of the MuJoCo stack against the paper's kinematic model (issue 6).
+"""Energy validation of the MuJoCo stack against the paper's kinematic model.
 
 ``maup-mj validate-energy`` (:func:`add_validate_energy_command`) runs the experiments of
 docs/physics.md (:mod:`maup_mj.validation.experiments`), fits the calibrated slot-energy

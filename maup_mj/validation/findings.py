@@ -63,10 +63,7 @@ def _hover_finding(hover: Row) -> str:
         "P0, kappa and A). That is "
         f"{fmt(hover['measured_over_ideal'], 2)}x the ideal momentum-theory hover power "
         f"{fmt(hover['ideal_power_w'], 1)} W (figure of merit {fmt(hover['figure_of_merit'], 3)}); "
-        f"the real-world reference (DJI Matrice 100, a different vehicle: a plausibility "
-        f"anchor cited in docs/paper-model.md, not evidence for this model) is about "
-        f"{fmt(hover['matrice_100_over_ideal'], 1)}x, the "
-        f"zeng set gives {fmt(hover['zeng_set_over_ideal'], 2)}x and the paper set "
+        f"the zeng set gives {fmt(hover['zeng_set_over_ideal'], 2)}x and the paper set "
         f"{fmt(hover['paper_set_over_ideal'], 2)}x."
     )
 

@@ -15,12 +15,11 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from maup_mj.backend import SlotResult
-from maup_mj.energy import propulsion_power_w, slot_energy_j
+from maup_mj.energy import eq4_terms_w, propulsion_power_w, slot_energy_j
 from maup_mj.mujoco_backend import MujocoBackend
 from maup_mj.progress import show_progress
 from maup_mj.validation.flight import FlightTrace, TraceRecorder
 from maup_mj.validation.ladder import fly_offsets
-from maup_mj.validation.level_flight import eq4_terms_w
 from maup_mj.validation.rows import Row
 from maup_mj.validation.settings import (
     BASELINE,

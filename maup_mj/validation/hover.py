@@ -13,10 +13,6 @@ from maup_mj.params import PAPER_POWER, ZENG_POWER, MAUPConfig
 from maup_mj.validation.rows import Row
 from maup_mj.validation.settings import ValidationSettings
 
-MATRICE_100_HOVER_RATIO = 2.0
-"""Electrical hover power of a DJI Matrice 100 over ideal momentum-theory hover power [-]
-(the real-world anchor in docs/paper-model.md)."""
-
 
 @dataclass(frozen=True)
 class HoverResult:
@@ -81,7 +77,6 @@ def run_hover(settings: ValidationSettings) -> HoverResult:
         "figure_of_merit": ideal / measured,
         "paper_set_over_ideal": other["paper"].hover_power_w / ideal,
         "zeng_set_over_ideal": other["zeng"].hover_power_w / ideal,
-        "matrice_100_over_ideal": MATRICE_100_HOVER_RATIO,
         "max_position_error_m": float(max(row["position_error_m"] for row in rows)),
     }
     return HoverResult(rows=rows, summary=summary)

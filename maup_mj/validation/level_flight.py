@@ -15,9 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from maup_mj.energy import propulsion_power_w, slot_energy_j
+from maup_mj.energy import eq4_terms_w, propulsion_power_w, slot_energy_j
 from maup_mj.momentum_rotor import RotorPowerModel, level_flight_power_w, level_flight_trim
-from maup_mj.params import PowerParams
 from maup_mj.validation.flight import FlightTrace, TraceRecorder
 from maup_mj.validation.ladder import fly_offsets, level_flight_offsets
 from maup_mj.validation.rows import Row
@@ -168,19 +167,6 @@ def _trim_model_power_w(
         newton_steps=20,
     )
     return level_flight_power_w(speeds, trim_model, power, vehicle.weight_n)
-
-
-def eq4_terms_w(speed_mps: np.ndarray, power: PowerParams) -> tuple[np.ndarray, ...]:
-    """The three terms of eq. 4 (blade profile, induced, parasite) [W]."""
-    v = np.asarray(speed_mps, dtype=np.float64)
-    v2 = v * v
-    v0_2 = power.mean_induced_velocity_mps**2
-    blade = power.blade_profile_power_w * (1.0 + 3.0 * v2 / power.tip_speed_mps**2)
-    induced = power.induced_power_w * np.sqrt(
-        np.sqrt(1.0 + v2 * v2 / (4.0 * v0_2 * v0_2)) - v2 / (2.0 * v0_2)
-    )
-    parasite = 0.5 * power.air_density_kgpm3 * power.flat_plate_area_m2 * v2 * v
-    return blade, induced, parasite
 
 
 def _continuous_legs(

@@ -91,9 +91,6 @@ def _figure_of_merit_table(hover: Row) -> str:
          fmt(1 / float(hover["paper_set_over_ideal"]), 3)],
         ["zeng set (P0 + Pi)", fmt(hover["zeng_set_over_ideal"], 3),
          fmt(1 / float(hover["zeng_set_over_ideal"]), 3)],
-        ["DJI Matrice 100, electrical (docs/paper-model.md)",
-         fmt(hover["matrice_100_over_ideal"], 1),
-         fmt(1 / float(hover["matrice_100_over_ideal"]), 2)],
     ]  # fmt: skip
     return markdown_table(["", "hover power / ideal", "figure of merit"], rows)
 

@@ -25,7 +25,9 @@ from typing import Any
 import numpy as np
 
 from maup_mj import bemt
+from maup_mj.params import SEA_LEVEL_AIR_DENSITY_KGPM3
 from maup_mj.propeller import DATA_DIR, Propeller, load_propeller
+from maup_mj.rotor_table import DEFAULT_REFERENCE_THRUST_N
 
 MEASURED_FILE = DATA_DIR / "apce_16x8_measured.csv"
 MEASURED_SOURCE = (
@@ -77,7 +79,7 @@ def model_uiuc_coefficients(
     diameter = 2.0 * propeller.radius_m
     omega = 2.0 * math.pi * n_rps
     v_axial = np.asarray(advance_ratio, dtype=np.float64) * n_rps * diameter
-    rho = bemt.SEA_LEVEL_DENSITY_KGPM3
+    rho = SEA_LEVEL_AIR_DENSITY_KGPM3
     loads = bemt.solve_bemt(propeller, omega, v_axial, 0.0, rho)
     ct = loads.thrust_n / (rho * n_rps**2 * diameter**4)
     cp = loads.power_w / (rho * n_rps**3 * diameter**5)
@@ -97,7 +99,8 @@ def measured_coefficient_check(
     measured static value at the sweep's rpm (CT passes through zero near J = 0.62, so a
     pointwise relative error is undefined there; the static value is the natural scale). The
     static check is reported separately over the rotor speeds the vehicle uses
-    (``rpm_ratio_range`` times ``hover_rpm``) and over all measured speeds; the J sweeps were
+    (``rpm_ratio_range`` times ``hover_rpm``, the propeller's hover speed at W / 4 rounded,
+    tied to it by tests/test_bemt.py) and over all measured speeds; the J sweeps were
     run at about 5000 rpm, i.e. 2x hover speed.
 
     Returns:
@@ -366,8 +369,8 @@ def dynbem_check(
         source_file=propeller.source_file,
     )
     models = _dynbem_models(frozen, n_azimuth)
-    rho = bemt.SEA_LEVEL_DENSITY_KGPM3
-    hover = bemt.hover_point(frozen, 5.0, rho)
+    rho = SEA_LEVEL_AIR_DENSITY_KGPM3
+    hover = bemt.hover_point(frozen, DEFAULT_REFERENCE_THRUST_N, rho)  # W / 4 of the vehicle
     ops = dynbem_operating_points(hover.omega_radps)
     v_h_hover = math.sqrt(hover.thrust_n / (2.0 * rho * frozen.geometry.disc_area_m2))
     for op in ops:
