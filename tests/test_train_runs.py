@@ -71,7 +71,9 @@ def test_best_checkpoint_ranks_staying_longer_above_leaving_early() -> None:
     assert improves_on(left_late, left_early) and not improves_on(left_early, left_late)
     assert improves_on(stayed, left_late)
     assert improves_on({**stayed, "ratio": 1.2}, stayed)  # same UAVs and slots: the ratio
-    assert not improves_on(stayed, {"out_of_area": 0, "ratio": 1.3})  # a best of old logs
+    old_best = {"out_of_area": 0, "ratio": 1.3}  # logged before slots_flown existed
+    assert improves_on({**stayed, "ratio": 1.2}, old_best)
+    assert not improves_on(stayed, old_best)
 
 
 def test_a_physics_run_logs_the_ratio_to_the_physics_bound(tmp_path: Path) -> None:

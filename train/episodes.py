@@ -6,7 +6,6 @@ the same rounds.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -308,9 +307,11 @@ def improves_on(record: dict[str, Any], best: dict[str, Any] | None) -> bool:
     the ratio alone would favour it), then the lower energy ratio."""
     if best is None:
         return True
-    return _rank(record) < _rank(best)
+    # A best stored before slots_flown was logged is compared without it.
+    with_slots = "slots_flown" in record and "slots_flown" in best
+    return _rank(record, with_slots) < _rank(best, with_slots)
 
 
-def _rank(record: dict[str, Any]) -> tuple[float, float, float]:
-    # A best stored before slots_flown was logged ranks as if it had flown every slot.
-    return (record["out_of_area"], -record.get("slots_flown", math.inf), record["ratio"])
+def _rank(record: dict[str, Any], with_slots: bool) -> tuple[float, float, float]:
+    slots = -float(record["slots_flown"]) if with_slots else 0.0
+    return (record["out_of_area"], slots, record["ratio"])
