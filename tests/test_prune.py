@@ -236,3 +236,21 @@ def test_kinematic_checkpoint_pruned_with_mujoco_finetuning(checkpoint_path: Pat
     assert pruned["obs_dim"] == source["obs_dim"] + 3
     assert pruned["pruning"]["measured_sparsity"] == pytest.approx(0.8, abs=0.005)
     assert np.isfinite(pruned["evaluation"]["energy_j"])
+
+
+@pytest.mark.parametrize("scope", ["layer", "global"])
+def test_gradual_without_finetuning_prunes_what_oneshot_prunes(
+    checkpoint_path: Path, scope: str
+) -> None:
+    """What the prune command tells a user who asks for --schedule gradual without
+    fine-tuning: the connections it removes are those of one-shot pruning."""
+    source = load_checkpoint(checkpoint_path)
+    actors = {}
+    for schedule in ("oneshot", "gradual"):
+        pargs = PruneArgs(
+            checkpoint=str(checkpoint_path), sparsity=0.8, schedule=schedule, steps=4,
+            scope=scope, eval_episodes=1,
+        )  # fmt: skip
+        actors[schedule] = prune_checkpoint(source, 0.8, pargs)["actor"]
+    for key, weight in actors["oneshot"].items():
+        assert torch.equal(weight, actors["gradual"][key]), key
