@@ -6,7 +6,6 @@ continuation bit-exact.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -139,7 +138,7 @@ def restore(
     progress = resumed["progress"]
     done = int(progress["episodes"])
     rounds = int(progress["rounds"])
-    if math.ceil(args.episodes / args.n_worlds) < rounds:
+    if args.n_rounds < rounds:
         raise ValueError(
             f"--episodes {args.episodes} is fewer than the {done} episodes this run has "
             "already trained; give a larger --episodes (or none: the stored target "

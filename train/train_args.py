@@ -9,6 +9,7 @@ problem, and say which in each field's docstring.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -180,6 +181,11 @@ class Args(ScenarioOptions):
     def n_worlds(self) -> int:
         """Parallel worlds B actually used."""
         return self.worlds or DEFAULT_WORLDS[self.backend]
+
+    @property
+    def n_rounds(self) -> int:
+        """Training rounds of B episodes each: ``episodes`` rounded up to whole rounds."""
+        return math.ceil(self.episodes / self.n_worlds)
 
     def learner_params(self) -> LearnerParams:
         """The update hyper-parameters these arguments select."""

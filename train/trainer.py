@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import random
 import secrets
 import shlex
@@ -195,7 +194,7 @@ def _start_run(args: Args, out: Path, resumed: dict[str, Any] | None) -> _Run:
         args.buffer_size, env.n_uavs, env.obs_dim, env.state_dim, env.action_dim, rng
     )
     bound_j = env.lower_bound_j()
-    rounds_total = math.ceil(args.episodes / env.n_worlds)
+    rounds_total = args.n_rounds
     point = ResumePoint(rounds=0, best=None, run_id=secrets.token_hex(8), wall_s=0.0)
     try:
         if resumed is not None:
@@ -357,12 +356,12 @@ def _play_rounds(run: _Run) -> None:
 
 def _finished(resumed: dict[str, Any], args: Args) -> bool:
     """Whether the checkpoint ``resumed`` has trained every round of ``args``."""
-    return int(resumed["progress"]["rounds"]) >= math.ceil(args.episodes / args.n_worlds)
+    return int(resumed["progress"]["rounds"]) >= args.n_rounds
 
 
 def _note_rounding(args: Args) -> None:
     """Say so when --episodes is not a whole number of rounds of B worlds."""
-    total = math.ceil(args.episodes / args.n_worlds) * args.n_worlds
+    total = args.n_rounds * args.n_worlds
     if total != args.episodes:
         print(
             f"train: --episodes {args.episodes} rounds up to {total}: {total // args.n_worlds} "
