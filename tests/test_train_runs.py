@@ -83,3 +83,14 @@ def test_a_physics_run_logs_the_ratio_to_the_physics_bound(tmp_path: Path) -> No
     (row,) = read_csv_rows(tmp_path / "eval.csv")
     # The same energy over the lower of the two bounds: the physics one (149 W hover).
     assert row["physics_ratio"] > row["ratio"] > 0.0
+
+
+def test_a_finished_run_whose_summary_was_lost_evaluates_once_more(tmp_path: Path) -> None:
+    from maup_mj.reporting import read_csv_rows
+
+    first = train(tiny_args(tmp_path))
+    (tmp_path / "summary.json").unlink()
+    again = train(tiny_args(tmp_path, resume=True))
+    assert again["final_eval"] == first["final_eval"]  # deterministic: the same evaluation
+    assert len(read_csv_rows(tmp_path / "eval.csv")) == 2  # logged once, not again
+    assert json.loads((tmp_path / "summary.json").read_text())["final_eval"] is not None

@@ -264,8 +264,8 @@ def _write_last(run: _Run) -> None:
     save_checkpoint(run.last_path, checkpoint)
 
 
-def _evaluate(run: _Run, episodes: int, rounds: int) -> None:
-    """Evaluate the actors deterministically, log it, and keep a new best in best.pt."""
+def _evaluation(run: _Run, episodes: int) -> dict[str, Any]:
+    """The deterministic evaluation of the actors after ``episodes``, as logged."""
     args = run.args
     result = evaluate_actor(
         run.learner,
@@ -276,7 +276,12 @@ def _evaluate(run: _Run, episodes: int, rounds: int) -> None:
         f"{args.algo}-h{args.hidden}",
         args.env_kwargs,
     )
-    run.last_eval = evaluation_record(result, episodes)
+    return evaluation_record(result, episodes)
+
+
+def _evaluate(run: _Run, episodes: int, rounds: int) -> None:
+    """Evaluate the actors deterministically, log it, and keep a new best in best.pt."""
+    run.last_eval = _evaluation(run, episodes)
     run.logs.log_evaluation(run.last_eval)
     if not improves_on(run.last_eval, run.best):
         return
@@ -285,7 +290,7 @@ def _evaluate(run: _Run, episodes: int, rounds: int) -> None:
         run.learner,
         run.config,
         run.env,
-        args,
+        run.args,
         progress=_progress_state(run, rounds),
         extra={"evaluation": run.last_eval},
     )
@@ -416,8 +421,9 @@ def train(args: Args, *, explicit: set[str] | None = None) -> dict[str, Any]:
     try:
         _play_rounds(run)
         if run.last_eval is None and run.completed == run.rounds_total:
-            # A finished run whose summary was lost: its final evaluation, once more.
-            _evaluate(run, run.completed * run.worlds, run.completed)
+            # A finished run whose summary was lost: its final evaluation, once more, for the
+            # summary only (eval.csv and best.pt already hold it).
+            run.last_eval = _evaluation(run, run.completed * run.worlds)
     finally:
         run.logs.close()
         run.env.close()
