@@ -19,7 +19,8 @@ This module's model keeps the physics and calibrates what the quasi-steady view 
    |F| / n with its disc normal along F, so the hub sees V_perp = v F_along / |F| and
    V_par = v m g / |F|; the per-rotor momentum-theory model of :mod:`maup_mj.momentum_rotor`
    gives the shaft power (in steady level flight this is eq. 4 to within 0.6 %, in hover
-   P0 + Pi to 1e-5). Summed over the governor's control-period steps (midpoint rule) it gives
+   P0 + Pi to 1e-5: consistency checks, true by construction, since that model is built
+   from eq. 4's own P0, kappa and A). Summed over the governor's control-period steps (midpoint rule) it gives
    E_qs(d, V, a_eff, tau).
 3. Calibration: E = P(0) tau + c_hop [d > 0] + c_scale (E_qs - P(0) tau), with c_hop [J],
    c_scale [-] and a_eff fitted to the measured per-slot energies by least squares on the
