@@ -19,7 +19,8 @@ Loop chain (docs/physics.md, "Low-level control"):
 
 Every numba function here also runs as plain Python through ``.py_func`` (or
 ``NUMBA_DISABLE_JIT=1``). The fused MuJoCo slot loop (:func:`maup_mj.compiled.fused_slot_kernel`,
-through :func:`cascade_step`) and :class:`~maup_mj.controllers.pid.CascadedPIDController` use
+through the two halves of :func:`cascade_step`: :func:`attitude_step`, steps 1-4, and
+:func:`rate_step`, steps 5-6) and :class:`~maup_mj.controllers.pid.CascadedPIDController` use
 this one implementation; tests/oracles/numpy_cascade.py is an independent NumPy formulation the
 tests compare it with.
 
@@ -302,7 +303,24 @@ def cascade_step(
     out_thrust: np.ndarray,
     diagnostics: CascadeDiagnostics,
 ) -> None:
-    """One cascade + mixer step of drone ``i``.
+    """One cascade + mixer step of drone ``i``: :func:`attitude_step`, then :func:`rate_step`
+    (their arguments); rotor thrusts [N] in ``out_thrust[i]``, ``diagnostics`` row ``i``."""
+    attitude_step(params, memory, i, state, reference, yaw_ref, diagnostics)
+    rate_step(params, memory, i, state, out_thrust, diagnostics)
+
+
+@_jit_inline
+def attitude_step(
+    params: CascadeParams,
+    memory: CascadeMemory,
+    i: int,
+    state: tuple,
+    reference: tuple,
+    yaw_ref: float,
+    diagnostics: CascadeDiagnostics,
+) -> None:
+    """Position, velocity and attitude loops of drone ``i``: its acceleration command,
+    collective and body-rate command (and tilt), written to row ``i`` of ``diagnostics``.
 
     Args:
         params: Constants. memory: Updated in row ``i``.
@@ -312,15 +330,11 @@ def cascade_step(
         reference: (position [m], velocity [m/s], acceleration [m/s^2] 3-tuples, horizontal
             speed limit [m/s]), as :func:`maup_mj.controllers.governor.governor_step` returns.
         yaw_ref: Heading reference [rad].
-        out_thrust: Rotor thrusts [N], row ``i`` written. diagnostics: Row ``i`` written.
     """
-    position, velocity, quat, omega = state
+    position, velocity, quat, _ = state
     ref_position, ref_velocity, ref_acceleration, speed_limit = reference
     rows = quaternion_rows(quat[0], quat[1], quat[2], quat[3])
     v_cmd = velocity_command(params, position, ref_position, ref_velocity, speed_limit)
-    rate_integral = memory.rate_integral_radps2
-    previous_omega = memory.previous_omega_radps
-    has_previous = memory.has_previous[i]
     accel = acceleration_command(
         params, memory.velocity_integral_mps2, i, velocity, v_cmd, ref_velocity, ref_acceleration
     )
@@ -333,6 +347,31 @@ def cascade_step(
     body_z = (rows[0][2], rows[1][2], rows[2][2])
     collective = max(dot(force, body_z), 0.0)
     rate_cmd = attitude_rate_command(params, rows, z_des, yaw_ref)
+    accel_cmd, rate_out = diagnostics.accel_cmd_mps2, diagnostics.rate_cmd_radps
+    diagnostics.tilt_rad[i] = math.acos(clip(rows[2][2], -1.0, 1.0))
+    diagnostics.collective_n[i] = collective
+    for k in range(3):
+        accel_cmd[i, k] = accel[k]
+        rate_out[i, k] = rate_cmd[k]
+
+
+@_jit_inline
+def rate_step(
+    params: CascadeParams,
+    memory: CascadeMemory,
+    i: int,
+    state: tuple,
+    out_thrust: np.ndarray,
+    diagnostics: CascadeDiagnostics,
+) -> None:
+    """Body-rate PID and mixer of drone ``i`` on the collective and rate command that
+    :func:`attitude_step` left in ``diagnostics``: rotor thrusts [N] in ``out_thrust[i]``."""
+    omega = state[3]
+    rate_cmd = _row3(diagnostics.rate_cmd_radps, i)
+    collective = diagnostics.collective_n[i]
+    rate_integral = memory.rate_integral_radps2
+    previous_omega = memory.previous_omega_radps
+    has_previous = memory.has_previous[i]
 
     # Body-rate PID (derivative on measurement) -> torque.
     rate_err = (rate_cmd[0] - omega[0], rate_cmd[1] - omega[1], rate_cmd[2] - omega[2])
@@ -365,18 +404,9 @@ def cascade_step(
         previous_omega[i, k] = omega[k]
     memory.has_previous[i] = 1.0
 
-    accel_cmd, torques_out, rate_out = (
-        diagnostics.accel_cmd_mps2,
-        diagnostics.torques_nm,
-        diagnostics.rate_cmd_radps,
-    )
     diagnostics.saturated[i] = saturated
-    diagnostics.tilt_rad[i] = math.acos(clip(rows[2][2], -1.0, 1.0))
-    diagnostics.collective_n[i] = collective
     for k in range(3):
-        accel_cmd[i, k] = accel[k]
-        torques_out[i, k] = torques[k]
-        rate_out[i, k] = rate_cmd[k]
+        diagnostics.torques_nm[i, k] = torques[k]
 
 
 @_jit_inline
@@ -497,6 +527,14 @@ def store_reference(out: ReferenceSample, i: int, reference: tuple) -> None:
         out.velocity_mps[i, k] = velocity[k]
         out.acceleration_mps2[i, k] = acceleration[k]
     out.speed_limit_mps[i] = speed_limit
+
+
+@_jit_inline
+def reference_row(reference: ReferenceSample, i: int) -> tuple:
+    """Row ``i`` of ``reference`` as the tuple :func:`store_reference` stored."""
+    position, velocity = _row3(reference.position_m, i), _row3(reference.velocity_mps, i)
+    acceleration = _row3(reference.acceleration_mps2, i)
+    return position, velocity, acceleration, reference.speed_limit_mps[i]
 
 
 @_jit

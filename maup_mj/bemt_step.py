@@ -20,6 +20,7 @@ from maup_mj.controllers.cascade import quaternion_rows as _quaternion_to_rows
 from maup_mj.controllers.cascade import rotate as _rotate
 from maup_mj.controllers.cascade import rotate_transposed as _rotate_transposed
 from maup_mj.fused_state import N_ROTORS as _N_ROTORS
+from maup_mj.fused_state import ROTOR_SAMPLE_FIELDS as _SAMPLE_FIELDS
 from maup_mj.fused_state import BemtRotors, DroneIndex, MjArrays, PeriodState, SlotTotals
 from maup_mj.motor import motor_step
 from maup_mj.numba_cache import INLINED_OPTIONS, drop_stale_cache
@@ -60,8 +61,13 @@ def speed_for_thrust(
     return omega_radps * (thrust_command_n / thrust_n) ** (1.0 / exponent)
 
 
-# Inlined into the fused loop every physics step: kept whole so that its arrays are unpacked
-# once per call (see the comment in the body).
+# The step runs in three passes over the drones (the rotors' loads, their speed commands, the
+# motors and forces), each rotor's values kept in PeriodState.rotor_sample between passes:
+# every rotor's long chain of dependent operations (table lookups, log and pow of the speed
+# command, the motor step) is then independent of its neighbours' in the instruction stream,
+# so the CPU overlaps them; one pass per drone ran each rotor's chain after the previous
+# rotor's (docs/scaling.md has the measurement; the results are bit-identical, since every
+# rotor's own operations run in the same order).
 @_jit_inline
 def bemt_physics_step(
     dt_s: float,
@@ -91,23 +97,31 @@ def bemt_physics_step(
     ``read_state`` re-reads qpos and qvel (False right after a control period start, which has
     just read them).
     """
-    # Every array is taken out of its named tuple once, here, so that the loops below only
-    # index arrays (no reference counting either way: numba_cache.KERNEL_OPTIONS).
-    qpos, qvel, _, qfrc, _ = mj_arrays
-    tables, grid, motor = rotor.tables, rotor.grid, rotor.motor
-    ct_table, cq_table, ch_table = tables
-    positions, yaw_signs = rotor.positions_m, rotor.yaw_signs
-    omega, omega_cmd = rotor.speed_radps, rotor.command_radps
-    electrical_j, shaft_j, electrical_w = rotor.electrical_j, rotor.shaft_j, rotor.electrical_w
-    held_qpos, held_qvel, drag_n, in_flight = held.qpos, held.qvel, held.drag_n, held.in_flight
-    index_qpos, index_qvel, index_force = index.qpos, index.qvel, index.force
-    axial_j, flight_j, peak_power_w = totals.axial, totals.flight, totals.peak_power_w
-    mu_z_min, mu_z_step = grid.mu_z_min, grid.mu_z_step
-    mu_x_min, mu_x_step = grid.mu_x_min, grid.mu_x_step
-    radius = grid.radius
-    rho = grid.air_density
-    inertia = motor.inertia
-    floor_ct = 0.25 * grid.hover_ct * rho * math.pi * radius**4  # T / Omega^2 floor
+    _sample_rotors(read_state, wind, index, mj_arrays, rotor, held)
+    if command:
+        _command_speeds(thrust_command, rotor, held.rotor_sample)
+    _step_motors_and_apply(dt_s, index, mj_arrays, rotor, held, totals)
+
+
+# Every array is taken out of its named tuple once per call, at the top of each pass, so that
+# the loops only index arrays (no reference counting either way: numba_cache.KERNEL_OPTIONS).
+@_jit_inline
+def _sample_rotors(
+    read_state: bool,
+    wind: np.ndarray,
+    index: DroneIndex,
+    mj_arrays: MjArrays,
+    rotor: BemtRotors,
+    held: PeriodState,
+) -> None:
+    """Each rotor's hub air velocity and table loads at its current speed, into
+    ``held.rotor_sample`` (:data:`~maup_mj.fused_state.ROTOR_SAMPLE_FIELDS`); re-reads qpos and qvel with ``read_state``."""
+    qpos, qvel, _, _, _ = mj_arrays
+    ct_table, cq_table, ch_table = rotor.tables
+    grid = rotor.grid
+    positions, omega = rotor.positions_m, rotor.speed_radps
+    held_qpos, held_qvel, sample = held.qpos, held.qvel, held.rotor_sample
+    index_qpos, index_qvel = index.qpos, index.qvel
     for i in range(index_qpos.shape[0]):
         if read_state:
             for c in range(7):
@@ -121,39 +135,80 @@ def bemt_physics_step(
         # Hub air velocity (body frame): body velocity + omega x r_hub - wind.
         v_body = _rotate_transposed(rows, (held_qvel[i, 0], held_qvel[i, 1], held_qvel[i, 2]))
         body_rate = (held_qvel[i, 3], held_qvel[i, 4], held_qvel[i, 5])
-        force = (0.0, 0.0, 0.0)
-        torque = (0.0, 0.0, 0.0)
-        power_in = 0.0
-        power_shaft = 0.0
         for r in range(_N_ROTORS):
-            r_pos = (positions[r, 0], positions[r, 1], positions[r, 2])
-            spin = _cross(body_rate, r_pos)
+            spin = _cross(body_rate, (positions[r, 0], positions[r, 1], positions[r, 2]))
             hub = (
                 v_body[0] + spin[0] - wind_body[0],
                 v_body[1] + spin[1] - wind_body[1],
                 v_body[2] + spin[2] - wind_body[2],
             )
             v_par = math.hypot(hub[0], hub[1])
-            w = omega[i, r]
             thrust, q_aero, h_force = rotor_loads_from_table(
-                ct_table, cq_table, ch_table, mu_z_min, mu_z_step,
-                mu_x_min, mu_x_step, w, hub[2], v_par, rho, radius,
+                ct_table, cq_table, ch_table, grid.mu_z_min, grid.mu_z_step,
+                grid.mu_x_min, grid.mu_x_step, omega[i, r], hub[2], v_par,
+                grid.air_density, grid.radius,
             )  # fmt: skip
-            if command:
-                omega_cmd[i, r] = speed_for_thrust(
-                    tables, grid, thrust_command[i, r], w, thrust, hub[2], v_par, floor_ct
-                )
+            values = (hub[0], hub[1], hub[2], v_par, thrust, q_aero, h_force)
+            for k in range(_SAMPLE_FIELDS):
+                sample[i, r, k] = values[k]
+
+
+@_jit_inline
+def _command_speeds(thrust_command: np.ndarray, rotor: BemtRotors, sample: np.ndarray) -> None:
+    """The mixer's thrusts (n, 4) [N] as rotor speed commands (:func:`speed_for_thrust`) at
+    each rotor's sampled inflow and thrust."""
+    tables, grid = rotor.tables, rotor.grid
+    omega, omega_cmd = rotor.speed_radps, rotor.command_radps
+    floor_ct = 0.25 * grid.hover_ct * grid.air_density * math.pi * grid.radius**4  # T / Omega^2
+    for i in range(omega.shape[0]):
+        for r in range(_N_ROTORS):
+            omega_cmd[i, r] = speed_for_thrust(
+                tables, grid, thrust_command[i, r], omega[i, r], sample[i, r, 4],
+                sample[i, r, 2], sample[i, r, 3], floor_ct,
+            )  # fmt: skip
+
+
+@_jit_inline
+def _step_motors_and_apply(
+    dt_s: float,
+    index: DroneIndex,
+    mj_arrays: MjArrays,
+    rotor: BemtRotors,
+    held: PeriodState,
+    totals: SlotTotals,
+) -> None:
+    """One motor + ESC step per rotor against its sampled torque; the rotors' forces and
+    torques (with the held drag) into ``qfrc_applied``; energies and peaks accumulated."""
+    qfrc = mj_arrays.qfrc_applied
+    motor, positions, yaw_signs = rotor.motor, rotor.positions_m, rotor.yaw_signs
+    omega, omega_cmd = rotor.speed_radps, rotor.command_radps
+    electrical_j, shaft_j, electrical_w = rotor.electrical_j, rotor.shaft_j, rotor.electrical_w
+    held_qpos, drag_n, in_flight = held.qpos, held.drag_n, held.in_flight
+    sample = held.rotor_sample
+    index_qvel, index_force = index.qvel, index.force
+    axial_j, flight_j, peak_power_w = totals.axial, totals.flight, totals.peak_power_w
+    inertia = motor.inertia
+    for i in range(index_qvel.shape[0]):
+        force = (0.0, 0.0, 0.0)
+        torque = (0.0, 0.0, 0.0)
+        power_in = 0.0
+        power_shaft = 0.0
+        for r in range(_N_ROTORS):
+            hub_x, hub_y, hub_z = sample[i, r, 0], sample[i, r, 1], sample[i, r, 2]
+            v_par = sample[i, r, 3]
+            thrust, q_aero, h_force = sample[i, r, 4], sample[i, r, 5], sample[i, r, 6]
+            w = omega[i, r]
             w_new, _, _, _, p_el = motor_step(w, omega_cmd[i, r], q_aero, dt_s, motor)
             # Reaction on the airframe: aerodynamic torque plus the torque that spun the
             # rotor up (J dOmega/dt), i.e. the motor's electromagnetic torque net of friction.
             q_motor = q_aero + inertia * (w_new - w) / dt_s
             omega[i, r] = w_new
             if v_par > 1e-9:
-                hx, hy = -h_force * hub[0] / v_par, -h_force * hub[1] / v_par
+                hx, hy = -h_force * hub_x / v_par, -h_force * hub_y / v_par
             else:
                 hx, hy = 0.0, 0.0
             f = (hx, hy, thrust)
-            moment = _cross(r_pos, f)
+            moment = _cross((positions[r, 0], positions[r, 1], positions[r, 2]), f)
             force = (force[0] + f[0], force[1] + f[1], force[2] + f[2])
             torque = (
                 torque[0] + moment[0],
@@ -162,7 +217,10 @@ def bemt_physics_step(
             )
             power_in += p_el
             power_shaft += q_aero * w
-            axial_j[i, r] += thrust * hub[2] * dt_s
+            axial_j[i, r] += thrust * hub_z * dt_s
+        rows = _quaternion_to_rows(
+            held_qpos[i, 3], held_qpos[i, 4], held_qpos[i, 5], held_qpos[i, 6]
+        )
         force_world = _rotate(rows, force)
         for c in range(3):
             qfrc[index_force[i, c]] = drag_n[i, c] + force_world[c]

@@ -7,7 +7,9 @@ together with the loop over drones inside compiled code (docs/physics.md, "One s
 
 * the governor + cascade step is :func:`maup_mj.controllers.governor.governor_step` and
   :func:`maup_mj.controllers.cascade.cascade_step` (the loop of
-  :func:`~maup_mj.controllers.cascade.governed_control_kernel`),
+  :func:`~maup_mj.controllers.cascade.governed_control_kernel`; the fused loop runs its two
+  halves, :func:`~maup_mj.controllers.cascade.attitude_step` and
+  :func:`~maup_mj.controllers.cascade.rate_step`, as passes of their own),
   taking the :class:`~maup_mj.controllers.cascade_data.CascadeParams`,
   :class:`~maup_mj.controllers.cascade_data.CascadeMemory`,
   :class:`~maup_mj.controllers.cascade_data.ReferenceSample` and
@@ -51,8 +53,10 @@ from maup_mj import (
 from maup_mj.bemt_step import bemt_physics_step
 from maup_mj.controllers import cascade, cascade_data, governor
 from maup_mj.controllers.cascade import (
-    cascade_step,
+    attitude_step,
     check_governed_control,
+    rate_step,
+    reference_row,
     state_row,
     store_reference,
 )
@@ -156,8 +160,10 @@ def _wind_in_body(qpos: np.ndarray, i: int, wind: np.ndarray) -> tuple:
     )
 
 
-# Inlined into the fused loop: one pass over the drones per control period, kept whole so
-# that the arrays are unpacked once (see bemt_step.bemt_physics_step).
+# Inlined into the fused loop, once per control period. The controller runs in three passes
+# over the drones (governor, attitude loops, rate loops and mixer), so that the drones'
+# independent chains of dependent operations follow each other closely enough for the CPU to
+# overlap them (as in bemt_step.bemt_physics_step; bit-identical to one pass per drone).
 @_jit_inline
 def _start_control_period(  # noqa: C901
     step: int,
@@ -204,13 +210,22 @@ def _start_control_period(  # noqa: C901
     for i in range(n):
         sample = governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor)
         store_reference(reference, i, sample)
-        cascade_step(
+    for i in range(n):
+        attitude_step(
             params,
             memory,
             i,
             state_row(position, velocity, quaternion, body_rate, i),
-            sample,
+            reference_row(reference, i),
             yaw_ref[i],
+            diagnostics,
+        )
+    for i in range(n):
+        rate_step(
+            params,
+            memory,
+            i,
+            state_row(position, velocity, quaternion, body_rate, i),
             thrust,
             diagnostics,
         )
@@ -369,6 +384,13 @@ def _check_slot_arrays(  # noqa: C901
     for rotor_rows in (held.thrust_n, held.v_perp_mps, held.v_par_mps):
         if _not_shape(rotor_rows, n, _N_ROTORS):
             raise ValueError("PeriodState rotor samples must have shape (n, 4)")
+    sample = held.rotor_sample
+    if (
+        sample.shape[0] != n
+        or sample.shape[1] != _N_ROTORS
+        or sample.shape[2] != fused_state.ROTOR_SAMPLE_FIELDS
+    ):
+        raise ValueError("PeriodState.rotor_sample must have shape (n, 4, 7)")
     for vector in (held.drag_n, held.previous_m, held.wind_body_mps, held.ref_velocity_mps):
         if _not_shape(vector, n, 3):
             raise ValueError("PeriodState vectors must have shape (n, 3)")

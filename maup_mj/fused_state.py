@@ -48,6 +48,8 @@ class PeriodState(NamedTuple):
         wind_body_mps: (n, 3) wind in the body frame at the period start [m/s].
         in_flight: (n,) fraction of the period before the reference arrives [-].
         ref_velocity_mps: (n, 3) reference velocity of the last control period [m/s].
+        rotor_sample: (n, 4, :data:`ROTOR_SAMPLE_FIELDS`) the bemt rotors' latest sample,
+            passed between the passes of :func:`maup_mj.bemt_step.bemt_physics_step`.
     """
 
     qpos: np.ndarray
@@ -60,6 +62,7 @@ class PeriodState(NamedTuple):
     wind_body_mps: np.ndarray
     in_flight: np.ndarray
     ref_velocity_mps: np.ndarray
+    rotor_sample: np.ndarray
 
 
 class SlotTotals(NamedTuple):
@@ -169,6 +172,10 @@ class BemtRotors(NamedTuple):
 
 N_ROTORS = 4
 """Rotors per drone."""
+
+ROTOR_SAMPLE_FIELDS = 7
+"""Values per rotor of ``PeriodState.rotor_sample``: hub air velocity (x, y, z; body frame)
+[m/s], edgewise air speed [m/s], thrust [N], aerodynamic torque [N m], H-force [N]."""
 
 
 # Return codes; on a failure ``status`` holds (drone row, control period index, tilt [rad]).
