@@ -246,75 +246,88 @@ def _stops_within(
     return speed <= 1.01 * max_accel * step_s and d <= speed * step_s + 1e-9
 
 
-# The hot path's governor (per drone, per control period), inlined into the loop kernels: its
-# branches are the governor's cases, kept in one function.
 @_jit_inline
-def governor_step(  # noqa: C901
+def _steering(
     state: GovernorState,
     i: int,
+    position: tuple,
+    velocity: tuple,
     t_s: float,
     step_s: float,
-    lead_s: float,
     through_speed_factor: float,
 ) -> tuple:
-    """Reference of drone ``i`` at ``t_s`` [s], then advance its state to ``t_s + step_s``.
+    """:func:`governor_acceleration` at ``position``, ``velocity`` and ``t_s`` with drone
+    ``i``'s goal, speeds, mode and slot end."""
+    return governor_acceleration(
+        position, velocity, _row(state.goal_m, i), state.cruise_speed_mps[i],
+        state.max_accel_mps2[i], state.through[i] != 0.0, state.slot_end_s[i] - t_s, step_s,
+        through_speed_factor,
+    )  # fmt: skip
 
-    Returns:
-        (position 3-tuple [m], velocity [m/s], previewed acceleration [m/s^2], speed limit
-        [m/s]) at ``t_s``; the previewed acceleration is the governor's acceleration
-        ``lead_s`` later (see the module docstring).
-    """
-    position = _row(state.position_m, i)
-    velocity = _row(state.velocity_mps, i)
+
+@_jit_inline
+def governor_start(
+    state: GovernorState, i: int, t_s: float, step_s: float, through_speed_factor: float
+) -> tuple:
+    """(acceleration over the step [m/s^2], time to stop on the goal [s] or -1) of drone ``i``
+    at ``t_s``: zero once arrived (stopped on the goal, or coasting past it)."""
+    if state.arrival_s[i] <= t_s:
+        return (0.0, 0.0, 0.0), -1.0
+    position, velocity = _row(state.position_m, i), _row(state.velocity_mps, i)
+    return _steering(state, i, position, velocity, t_s, step_s, through_speed_factor)
+
+
+@_jit_inline
+def preview_substep(
+    state: GovernorState, i: int, p: tuple, v: tuple, t_s: float, sub_s: float, factor: float
+) -> tuple:
+    """One substep of drone ``i``'s acceleration preview (a copy of the reference flown ahead):
+    (position, velocity, time, False) after ``sub_s``, or the copy unchanged with True where
+    it stops on its goal within the substep."""
+    a, stops = _steering(state, i, p, v, t_s, sub_s, factor)
+    if stops >= 0.0 and stops <= sub_s:
+        return p, v, t_s, True
+    p, v = _advance(p, v, a, sub_s)
+    return p, v, t_s + sub_s, False
+
+
+@_jit_inline
+def preview_result(
+    state: GovernorState,
+    i: int,
+    p: tuple,
+    v: tuple,
+    t_s: float,
+    stopped: bool,
+    sub_s: float,
+    factor: float,
+) -> tuple:
+    """The previewed acceleration [m/s^2] where the copy ended: zero if it stopped on the goal
+    in ``stop`` mode."""
+    if stopped and state.through[i] == 0.0:
+        return (0.0, 0.0, 0.0)
+    a, _ = _steering(state, i, p, v, t_s, sub_s, factor)
+    # The coarse copy can end a hair from the goal, where v^2 / (2 d) is ill-conditioned.
+    preview, _ = _clip_norm(a[0], a[1], a[2], state.max_accel_mps2[i])
+    return preview
+
+
+@_jit_inline
+def advance_governor(
+    state: GovernorState, i: int, t_s: float, step_s: float, accel: tuple, stop_in: float
+) -> None:
+    """Advance drone ``i``'s reference from ``t_s`` over ``step_s`` by :func:`governor_start`'s
+    ``accel`` and ``stop_in``, recording its arrival time."""
+    position, velocity = _row(state.position_m, i), _row(state.velocity_mps, i)
     goal = _row(state.goal_m, i)
-    v_cruise = state.cruise_speed_mps[i]
-    a_max = state.max_accel_mps2[i]
     through = state.through[i] != 0.0
     arrived = state.arrival_s[i] <= t_s
-    t_end = state.slot_end_s[i]
-
-    if arrived:
-        # Stopped on the goal (stop mode) or coasting past it until the next waypoint.
-        accel = (0.0, 0.0, 0.0)
-        stop_in = -1.0
-    else:
-        accel, stop_in = governor_acceleration(
-            position, velocity, goal, v_cruise, a_max, through, t_end - t_s, step_s,
-            through_speed_factor,
-        )  # fmt: skip
-
-    # Acceleration preview: fly a copy forward by the lead.
-    preview = accel
-    if lead_s > 0.0 and not arrived:
-        sub = lead_s / PREVIEW_SUBSTEPS
-        p, v, a = position, velocity, accel
-        t = t_s
-        done = False
-        for _ in range(PREVIEW_SUBSTEPS):
-            a, stops = governor_acceleration(
-                p, v, goal, v_cruise, a_max, through, t_end - t, sub, through_speed_factor
-            )
-            if stops >= 0.0 and stops <= sub:
-                done = True
-                break
-            p, v = _advance(p, v, a, sub)
-            t += sub
-        if done and not through:
-            preview = (0.0, 0.0, 0.0)
-        else:
-            a, _ = governor_acceleration(
-                p, v, goal, v_cruise, a_max, through, t_end - t, sub, through_speed_factor
-            )
-            # The coarse copy can end a hair from the goal, where v^2 / (2 d) is ill-conditioned.
-            preview, _ = _clip_norm(a[0], a[1], a[2], a_max)
-
-    # Advance the real state over the step.
     if arrived and not through:
         new_p, new_v = goal, (0.0, 0.0, 0.0)
     elif stop_in >= 0.0 and stop_in <= step_s + 1e-6:
         new_p, new_v = goal, (0.0, 0.0, 0.0)  # lands on the goal within this step
         state.arrival_s[i] = t_s + stop_in
-    elif not through and _stops_within(position, velocity, goal, a_max, step_s):
+    elif not through and _stops_within(position, velocity, goal, state.max_accel_mps2[i], step_s):
         # Following the braking curve by the steering law rather than on it exactly.
         new_p, new_v = goal, (0.0, 0.0, 0.0)
         state.arrival_s[i] = t_s + step_s
@@ -332,6 +345,39 @@ def governor_step(  # noqa: C901
     for k in range(3):
         state.position_m[i, k] = new_p[k]
         state.velocity_mps[i, k] = new_v[k]
+
+
+# The hot path's governor (per drone, per control period), inlined into the loop kernels; the
+# fused slot loop runs the same pieces as passes over its drones (compiled._governor_passes).
+@_jit_inline
+def governor_step(
+    state: GovernorState,
+    i: int,
+    t_s: float,
+    step_s: float,
+    lead_s: float,
+    through_speed_factor: float,
+) -> tuple:
+    """Reference of drone ``i`` at ``t_s`` [s], then advance its state to ``t_s + step_s``.
+
+    Returns:
+        (position 3-tuple [m], velocity [m/s], previewed acceleration [m/s^2], speed limit
+        [m/s]) at ``t_s``; the previewed acceleration is the governor's acceleration
+        ``lead_s`` later (see the module docstring).
+    """
+    position, velocity = _row(state.position_m, i), _row(state.velocity_mps, i)
+    accel, stop_in = governor_start(state, i, t_s, step_s, through_speed_factor)
+    preview = accel
+    if lead_s > 0.0 and not state.arrival_s[i] <= t_s:
+        # Acceleration preview: fly a copy forward by the lead.
+        sub = lead_s / PREVIEW_SUBSTEPS
+        p, v, t, stopped = position, velocity, t_s, False
+        for _ in range(PREVIEW_SUBSTEPS):
+            p, v, t, stopped = preview_substep(state, i, p, v, t, sub, through_speed_factor)
+            if stopped:
+                break
+        preview = preview_result(state, i, p, v, t, stopped, sub, through_speed_factor)
+    advance_governor(state, i, t_s, step_s, accel, stop_in)
     return position, velocity, preview, state.speed_limit_mps[i]
 
 
@@ -507,75 +553,3 @@ class ReferenceGovernor:
             )
             out[0, i], out[1, i], out[2, i] = p, v, a
         return out[0], out[1], out[2]
-
-
-@_jit
-def _fly_profile(
-    state: GovernorState,
-    step_s: float,
-    through_speed_factor: float,
-    speed_out: np.ndarray,
-    accel_out: np.ndarray,
-) -> None:
-    """Step every reference of ``state`` with no preview; record along-x speed and acceleration.
-
-    ``speed_out[k, i]`` is drone i's speed at the middle of step k [m/s] (exact for the
-    constant-acceleration step) and ``accel_out[k, i]`` the step's acceleration [m/s^2].
-    """
-    n = state.position_m.shape[0]
-    for k in range(speed_out.shape[0]):
-        t_s = k * step_s
-        for i in range(n):
-            v0 = state.velocity_mps[i, 0]
-            governor_step(state, i, t_s, step_s, 0.0, through_speed_factor)
-            accel = (state.velocity_mps[i, 0] - v0) / step_s
-            speed_out[k, i] = v0 + 0.5 * step_s * accel
-            accel_out[k, i] = accel
-
-
-def rest_to_rest_profile(
-    distance_m: np.ndarray,
-    cruise_speed_mps: float,
-    max_accel_mps2: float,
-    duration_s: float,
-    step_s: float,
-    gentle_distance_m: float = DEFAULT_GENTLE_DISTANCE_M,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The ``stop``-mode reference of a straight hop from rest for every distance.
-
-    The same governor the MuJoCo backend flies (no acceleration preview, which changes only
-    what the controller is handed), started at rest at the origin towards (d, 0, 0) at t = 0.
-
-    Args:
-        distance_m: Hop distances d >= 0, (D,) [m].
-        cruise_speed_mps: Cruise speed V > 0 [m/s].
-        max_accel_mps2: Acceleration bound a_max > 0 [m/s^2].
-        duration_s: Time to fly, a positive multiple of ``step_s`` [s].
-        step_s: Governor step [s] (the backend uses its control period).
-        gentle_distance_m: As in :func:`set_waypoints` [m].
-
-    Returns:
-        (speed at the middle of each step, (S, D) [m/s]; acceleration of each step, (S, D)
-        [m/s^2]; arrival time of each hop, (D,) [s], inf when it does not arrive within
-        ``duration_s``).
-
-    Raises:
-        ValueError: On a negative or non-finite distance, or bad times.
-    """
-    d = np.ascontiguousarray(distance_m, dtype=np.float64).reshape(-1)
-    if d.size == 0 or not np.all(np.isfinite(d)) or np.any(d < 0.0):
-        raise ValueError("distance_m must be a non-empty array of finite distances >= 0 m")
-    steps = round(duration_s / step_s)
-    if step_s <= 0.0 or steps < 1 or abs(steps * step_s - duration_s) > 1e-9 * duration_s:
-        raise ValueError(
-            f"duration_s = {duration_s!r} must be a positive multiple of step_s = {step_s!r}"
-        )
-    governor = ReferenceGovernor(d.size, "stop", 0.0, gentle_distance_m=gentle_distance_m)
-    governor.hold(np.zeros((d.size, 3)), 0.0)
-    goal = np.zeros((d.size, 3))
-    goal[:, 0] = d
-    governor.set_waypoints(goal, 0.0, duration_s, cruise_speed_mps, max_accel_mps2)
-    speed = np.empty((steps, d.size))
-    accel = np.empty((steps, d.size))
-    _fly_profile(governor.state, float(step_s), governor.through_speed_factor, speed, accel)
-    return speed, accel, governor.state.arrival_s.copy()

@@ -7,8 +7,9 @@ together with the loop over drones inside compiled code (docs/physics.md, "One s
 
 * the governor + cascade step is :func:`maup_mj.controllers.governor.governor_step` and
   :func:`maup_mj.controllers.cascade.cascade_step` (the loop of
-  :func:`~maup_mj.controllers.cascade.governed_control_kernel`; the fused loop runs its two
-  halves, :func:`~maup_mj.controllers.cascade.attitude_step` and
+  :func:`~maup_mj.controllers.cascade.governed_control_kernel`; the fused loop runs their
+  pieces, the governor's start, preview substeps, preview and advance and the cascade's
+  :func:`~maup_mj.controllers.cascade.attitude_step` and
   :func:`~maup_mj.controllers.cascade.rate_step`, as passes of their own),
   taking the :class:`~maup_mj.controllers.cascade_data.CascadeParams`,
   :class:`~maup_mj.controllers.cascade_data.CascadeMemory`,
@@ -49,12 +50,12 @@ from maup_mj import (
     numba_cache,
     propeller,
     rotor_power,
+    slot_checks,
 )
 from maup_mj.bemt_step import bemt_physics_step
 from maup_mj.controllers import cascade, cascade_data, governor
 from maup_mj.controllers.cascade import (
     attitude_step,
-    check_governed_control,
     rate_step,
     reference_row,
     state_row,
@@ -62,8 +63,15 @@ from maup_mj.controllers.cascade import (
 )
 from maup_mj.controllers.cascade import clip as _clip
 from maup_mj.controllers.cascade import cross as _cross
-from maup_mj.controllers.cascade import not_shape as _not_shape
-from maup_mj.controllers.governor import governor_step
+from maup_mj.controllers.cascade_data import ReferenceSample
+from maup_mj.controllers.governor import (
+    PREVIEW_SUBSTEPS,
+    GovernorState,
+    advance_governor,
+    governor_start,
+    preview_result,
+    preview_substep,
+)
 from maup_mj.fused_state import N_ROTORS as _N_ROTORS
 from maup_mj.fused_state import (
     SLOT_NON_FINITE,
@@ -80,9 +88,19 @@ from maup_mj.fused_state import (
 from maup_mj.mj_step_call import call_mj_step_intrinsic
 from maup_mj.numba_cache import INLINED_OPTIONS, KERNEL_OPTIONS, drop_stale_cache
 from maup_mj.rotor_power import rotor_power_kernel
+from maup_mj.slot_checks import check_slot_arrays
 
 # The fused loop calls or inlines numba functions of these modules (see maup_mj.numba_cache).
-_CALLED_MODULES = (governor, cascade, cascade_data, bemt, bemt_step, motor, rotor_power)
+_CALLED_MODULES = (
+    governor,
+    cascade,
+    cascade_data,
+    bemt,
+    bemt_step,
+    motor,
+    rotor_power,
+    slot_checks,
+)
 _USED_MODULES = (fused_state, mj_step_call, induced_velocity, propeller, numba_cache)
 drop_stale_cache(__file__, [module.__file__ for module in (*_CALLED_MODULES, *_USED_MODULES)])
 
@@ -160,10 +178,68 @@ def _wind_in_body(qpos: np.ndarray, i: int, wind: np.ndarray) -> tuple:
     )
 
 
-# Inlined into the fused loop, once per control period. The controller runs in three passes
-# over the drones (governor, attitude loops, rate loops and mixer), so that the drones'
-# independent chains of dependent operations follow each other closely enough for the CPU to
-# overlap them (as in bemt_step.bemt_physics_step; bit-identical to one pass per drone).
+@_jit_inline
+def _governor_passes(
+    governor: GovernorState,
+    scratch: np.ndarray,
+    t_s: float,
+    step_s: float,
+    lead_s: float,
+    through_speed_factor: float,
+    reference: ReferenceSample,
+) -> None:
+    """:func:`~maup_mj.controllers.governor.governor_step` of every drone, its results in
+    ``reference``, as passes over the drones (the step's acceleration, each preview substep,
+    the preview and the advance; ``scratch`` is ``PeriodState.preview``)."""
+    sub = lead_s / PREVIEW_SUBSTEPS
+    factor = through_speed_factor
+    for i in range(scratch.shape[0]):
+        accel, stop_in = governor_start(governor, i, t_s, step_s, factor)
+        previewing = lead_s > 0.0 and not governor.arrival_s[i] <= t_s
+        for k in range(3):
+            scratch[i, k] = governor.position_m[i, k]
+            scratch[i, 3 + k] = governor.velocity_mps[i, k]
+            scratch[i, 8 + k] = accel[k]
+        scratch[i, 6] = t_s
+        scratch[i, 7] = 1.0 if previewing else 0.0
+        scratch[i, 11] = stop_in
+    for _ in range(PREVIEW_SUBSTEPS):
+        for i in range(scratch.shape[0]):
+            if scratch[i, 7] == 1.0:
+                p, v, t, stopped = preview_substep(
+                    governor, i, _columns3(scratch, i, 0), _columns3(scratch, i, 3),
+                    scratch[i, 6], sub, factor,
+                )  # fmt: skip
+                for k in range(3):
+                    scratch[i, k] = p[k]
+                    scratch[i, 3 + k] = v[k]
+                scratch[i, 6] = t
+                if stopped:
+                    scratch[i, 7] = 2.0
+    for i in range(scratch.shape[0]):
+        position = _columns3(governor.position_m, i, 0)
+        velocity = _columns3(governor.velocity_mps, i, 0)
+        accel = _columns3(scratch, i, 8)
+        preview = accel
+        if scratch[i, 7] != 0.0:
+            preview = preview_result(
+                governor, i, _columns3(scratch, i, 0), _columns3(scratch, i, 3),
+                scratch[i, 6], scratch[i, 7] == 2.0, sub, factor,
+            )  # fmt: skip
+        advance_governor(governor, i, t_s, step_s, accel, scratch[i, 11])
+        store_reference(reference, i, (position, velocity, preview, governor.speed_limit_mps[i]))
+
+
+@_jit_inline
+def _columns3(a: np.ndarray, i: int, first: int) -> tuple:
+    return (a[i, first], a[i, first + 1], a[i, first + 2])
+
+
+# Inlined into the fused loop, once per control period. The controller runs in passes over
+# the drones (the governor and its preview substeps, the attitude loops, the rate loops and
+# mixer), so that the drones' independent chains of dependent operations follow each other
+# closely enough for the CPU to overlap them (as in bemt_step.bemt_physics_step;
+# bit-identical to one pass per drone).
 @_jit_inline
 def _start_control_period(  # noqa: C901
     step: int,
@@ -204,12 +280,10 @@ def _start_control_period(  # noqa: C901
             previous_m[i, c] = held_qpos[i, c]
     # The loop of governed_control_kernel, written out: passing the control tuples through one
     # more inlined call costs more than the loop (measured), and the shapes were checked once
-    # by _check_slot_arrays.
+    # by check_slot_arrays.
     position, velocity = held_qpos[:, 0:3], held_qvel[:, 0:3]
     quaternion, body_rate = held_qpos[:, 3:7], held_qvel[:, 3:6]
-    for i in range(n):
-        sample = governor_step(governor, i, t_s, period_s, lead_s, through_speed_factor)
-        store_reference(reference, i, sample)
+    _governor_passes(governor, held.preview, t_s, period_s, lead_s, through_speed_factor, reference)
     for i in range(n):
         attitude_step(
             params,
@@ -337,92 +411,6 @@ def _sample_power(
         totals.peak_power_w[i] = max(totals.peak_power_w[i], power.shaft_w[i])
 
 
-@_jit_inline
-def _check_indices(index: np.ndarray, rows: int, size: int) -> None:
-    if index.shape[0] != rows:
-        raise ValueError("every DroneIndex field must have one row per drone")
-    for value in index.flat:
-        if value < 0 or value >= size:
-            raise ValueError("a DroneIndex field holds an index outside its MjData array")
-
-
-# Inlined into the fused loop: one flat list of shape checks (each a branch to its error).
-@_jit_inline
-def _check_slot_arrays(  # noqa: C901
-    index: DroneIndex,
-    mj_arrays: MjArrays,
-    controller: ControlRows,
-    held: PeriodState,
-    arrival_s: np.ndarray,
-    totals: SlotTotals,
-    status: np.ndarray,
-    steps_per_control: int,
-    steps_per_sample: int,
-) -> None:
-    n = index.qpos.shape[0]
-    qpos, qvel, ctrl, qfrc, sensordata = mj_arrays
-    _check_indices(index.qpos, n, qpos.shape[0])
-    _check_indices(index.qvel, n, qvel.shape[0])
-    _check_indices(index.ctrl, n, ctrl.shape[0])
-    _check_indices(index.force, n, qfrc.shape[0])
-    _check_indices(index.hub, n, sensordata.shape[0])
-    _check_indices(index.thrust, n, sensordata.shape[0])
-    if (
-        index.qpos.shape[1] != 7
-        or index.qvel.shape[1] != 6
-        or index.ctrl.shape[1] != _N_ROTORS
-        or index.force.shape[1] != 3
-        or index.hub.shape[1] != _N_ROTORS
-        or index.hub.shape[2] != 3
-        or index.thrust.shape[1] != _N_ROTORS
-    ):
-        raise ValueError(
-            "DroneIndex fields must have shapes (n, 7), (n, 6), (n, 4), (n, 3), (n, 4, 3), (n, 4)"
-        )
-    if _not_shape(held.qpos, n, 7) or _not_shape(held.qvel, n, 6):
-        raise ValueError("PeriodState.qpos and .qvel must have shapes (n, 7) and (n, 6)")
-    for rotor_rows in (held.thrust_n, held.v_perp_mps, held.v_par_mps):
-        if _not_shape(rotor_rows, n, _N_ROTORS):
-            raise ValueError("PeriodState rotor samples must have shape (n, 4)")
-    sample = held.rotor_sample
-    if (
-        sample.shape[0] != n
-        or sample.shape[1] != _N_ROTORS
-        or sample.shape[2] != fused_state.ROTOR_SAMPLE_FIELDS
-    ):
-        raise ValueError("PeriodState.rotor_sample must have shape (n, 4, 7)")
-    for vector in (held.drag_n, held.previous_m, held.wind_body_mps, held.ref_velocity_mps):
-        if _not_shape(vector, n, 3):
-            raise ValueError("PeriodState vectors must have shape (n, 3)")
-    if held.in_flight.shape[0] != n or arrival_s.shape[0] != n:
-        raise ValueError("PeriodState.in_flight and arrival_s must have shape (n,)")
-    for per_drone in (
-        totals.flight,
-        totals.drag_j,
-        totals.peak_power_w,
-        totals.peak_tilt_rad,
-        totals.saturated_periods,
-        totals.max_tracking_m,
-        totals.speed_jump_mps,
-    ):
-        if per_drone.shape[0] != n:
-            raise ValueError("SlotTotals per-drone fields must have shape (n,)")
-    for per_rotor in (totals.induced, totals.axial, totals.profile):
-        if _not_shape(per_rotor, n, _N_ROTORS):
-            raise ValueError("SlotTotals per-rotor fields must have shape (n, 4)")
-    if status.shape[0] != 3:
-        raise ValueError("status must have shape (3,)")
-    # The control rows are checked here, once per call, not at every control period.
-    governor, params, memory, reference, thrust, diagnostics, yaw_ref = controller
-    qpos_rows, qvel_rows = held.qpos, held.qvel
-    check_governed_control(
-        governor, qpos_rows[:, 0:3], qvel_rows[:, 0:3], qpos_rows[:, 3:7], qvel_rows[:, 3:6],
-        yaw_ref, params, memory, reference, thrust, diagnostics,
-    )  # fmt: skip
-    if steps_per_control < 1 or steps_per_sample < 1 or steps_per_control % steps_per_sample:
-        raise ValueError("steps_per_sample must divide steps_per_control (both >= 1)")
-
-
 # The fused loop itself: one compiled call per chunk and segment (see the comment above).
 @_jit
 def fused_slot_kernel(
@@ -492,7 +480,7 @@ def fused_slot_kernel(
     Returns:
         SLOT_OK, or SLOT_NON_FINITE / SLOT_TILTED (the kernel stops at the failure).
     """
-    _check_slot_arrays(
+    check_slot_arrays(
         index,
         mj_arrays,
         controller,

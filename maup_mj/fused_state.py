@@ -50,6 +50,8 @@ class PeriodState(NamedTuple):
         ref_velocity_mps: (n, 3) reference velocity of the last control period [m/s].
         rotor_sample: (n, 4, :data:`ROTOR_SAMPLE_FIELDS`) the bemt rotors' latest sample,
             passed between the passes of :func:`maup_mj.bemt_step.bemt_physics_step`.
+        preview: (n, :data:`PREVIEW_FIELDS`) the governor's acceleration previews, passed
+            between the passes of the control period start (``compiled._governor_passes``).
     """
 
     qpos: np.ndarray
@@ -63,6 +65,7 @@ class PeriodState(NamedTuple):
     in_flight: np.ndarray
     ref_velocity_mps: np.ndarray
     rotor_sample: np.ndarray
+    preview: np.ndarray
 
 
 class SlotTotals(NamedTuple):
@@ -176,6 +179,11 @@ N_ROTORS = 4
 ROTOR_SAMPLE_FIELDS = 7
 """Values per rotor of ``PeriodState.rotor_sample``: hub air velocity (x, y, z; body frame)
 [m/s], edgewise air speed [m/s], thrust [N], aerodynamic torque [N m], H-force [N]."""
+
+PREVIEW_FIELDS = 12
+"""Values per drone of ``PeriodState.preview``: the preview copy's position (3) [m], velocity
+(3) [m/s] and time [s], its phase (0 no preview, 1 flying, 2 stopped on the goal), and the
+governor's acceleration (3) [m/s^2] and time to stop [s] for the step itself."""
 
 
 # Return codes; on a failure ``status`` holds (drone row, control period index, tilt [rad]).

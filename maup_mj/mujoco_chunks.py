@@ -28,6 +28,7 @@ from maup_mj.controllers.cascade_data import rows_of
 from maup_mj.controllers.governor import GovernorState, governor_rows
 from maup_mj.controllers.pid import CascadedPIDController
 from maup_mj.fused_state import (
+    PREVIEW_FIELDS,
     ROTOR_SAMPLE_FIELDS,
     BemtRotors,
     ControlRows,
@@ -403,4 +404,5 @@ def _period_state(count: int, rotors: int) -> PeriodState:
         np.zeros(count),
         np.zeros((count, 3)),
         np.zeros((count, rotors, ROTOR_SAMPLE_FIELDS)),
+        np.zeros((count, PREVIEW_FIELDS)),
     )

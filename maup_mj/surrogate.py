@@ -10,7 +10,7 @@ This module's model keeps the physics and calibrates what the quasi-steady view 
 (attitude and motor lag, tracking error, the controller's acceleration bound):
 
 1. Planned profile: the backend's own stop-mode waypoint governor
-   (:func:`maup_mj.controllers.governor.rest_to_rest_profile`: the trapezoid of d at cruise
+   (:func:`maup_mj.controllers.hop_profile.rest_to_rest_profile`: the trapezoid of d at cruise
    speed V, gentler for short hops) with an *effective* acceleration bound a_eff (fitted; the
    controller's lag and bounds make the flown profile softer or harder than the reference's
    a_max), cut at the slot end if the hop takes longer.
@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from maup_mj import atomic
-from maup_mj.controllers.governor import rest_to_rest_profile
+from maup_mj.controllers.hop_profile import rest_to_rest_profile
 from maup_mj.momentum_rotor import ROTOR_SPEED_MODES, RotorPowerModel
 from maup_mj.params import CONTROL_HZ, MAX_ACCEL_MPS2, POWER_SETS, PowerParams, power_params
 

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from maup_mj.controllers.governor import DEFAULT_GENTLE_DISTANCE_M, rest_to_rest_profile
+from maup_mj.controllers.governor import DEFAULT_GENTLE_DISTANCE_M
+from maup_mj.controllers.hop_profile import rest_to_rest_profile
 
 from maup_mj.energy import propulsion_power_w, slot_energy_j
 from maup_mj.kinematic import KinematicBackend
