@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from maup_mj.mujoco_import import import_early_if_rendering_is_configured
 from maup_mj.params import (
     PAPER_POWER,
     ZENG_POWER,
@@ -74,6 +75,7 @@ def __getattr__(name: str) -> Any:
 
 
 register_envs()
+import_early_if_rendering_is_configured()
 
 __all__ = [
     "GYM_ENV_IDS",

@@ -56,3 +56,21 @@ def import_mujoco() -> ModuleType:
         else:
             os.environ["MUJOCO_GL"] = requested
     return mujoco
+
+
+def import_early_if_rendering_is_configured() -> None:
+    """Run :func:`import_mujoco` now when ``MUJOCO_GL`` or ``PYOPENGL_PLATFORM`` is set.
+
+    ``import maup_mj`` calls this, so that a module of this package which imports ``mujoco``
+    directly (``import maup_mj.mujoco_backend``) cannot be the first import and fail on a
+    rendering setting. With neither variable set, ``import mujoco`` cannot fail on them, and
+    ``import maup_mj`` stays free of MuJoCo for kinematic-only use.
+    """
+    if "mujoco" in sys.modules:
+        return
+    if os.environ.get("MUJOCO_GL") is None and os.environ.get("PYOPENGL_PLATFORM") is None:
+        return
+    try:
+        import_mujoco()
+    except ImportError:
+        pass  # MuJoCo is not installed: kinematic-only use, nothing to guard

@@ -302,6 +302,26 @@ def test_physics_does_not_depend_on_a_rendering_setting():
     assert result.stdout.strip() == "ok"
 
 
+@pytest.mark.parametrize("setting", [{"MUJOCO_GL": "bogus"}, {"PYOPENGL_PLATFORM": "bogus"}])
+def test_a_direct_import_of_the_physics_does_not_fail_on_a_rendering_setting(
+    setting: dict[str, str],
+) -> None:
+    # `import maup_mj.mujoco_backend` imports mujoco itself; MuJoCo's own import would raise
+    # RuntimeError on MUJOCO_GL=bogus, and dm_control's ImportError on a PyOpenGL mismatch.
+    code = (
+        "import os, numpy as np\n"
+        "from maup_mj.mujoco_backend import MujocoBackend\n"
+        "from maup_mj import MAUPConfig\n"
+        "backend = MujocoBackend(MAUPConfig(), 1)\n"
+        "assert backend.n_worlds == 1\n"
+        f"assert os.environ[{next(iter(setting))!r}] == 'bogus'\n"
+        "print('ok')\n"
+    )
+    result = run_python(code, env={**os.environ, **setting})
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.strip() == "ok"
+
+
 # ----------------------------------------------------------------------------- examples
 BLOCKED_RUN = (
     "import importlib.abc, runpy, sys\n"
