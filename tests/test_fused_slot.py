@@ -237,42 +237,72 @@ def test_mujoco_warning_raised_inside_the_kernel_is_reported(
 # ---------------------------------------------------------------------------------- kernel
 
 
+def _run_kernel_on(backend: MujocoBackend, index, held) -> None:
+    """One control period of the first chunk through the kernel, with these index and state."""
+    chunk = backend._fused_chunks[0]
+    kernels.fused_slot_kernel(
+        backend._mj_step_address,
+        chunk.model_address,
+        chunk.data_address,
+        0,
+        2,
+        False,
+        2,
+        2,
+        0.0,
+        0.004,
+        0.004,
+        0.01,
+        backend.wind_mps,
+        0.0,
+        1.5,
+        index,
+        chunk.mj_arrays,
+        chunk.controller,
+        chunk.power,
+        chunk.rotor,
+        backend.bemt,
+        backend.timestep_s,
+        held,
+        chunk.arrival_s,
+        chunk.totals,
+        chunk.status,
+    )
+
+
 def test_kernel_rejects_an_index_outside_mjdata() -> None:
     backend = MujocoBackend(ONE_UAV)
     backend.reset(np.array([[[100.0, 100.0]]]))
     chunk = backend._fused_chunks[0]
     thrust = chunk.index.thrust.copy()
     thrust[0, 0] = chunk.mj_arrays.sensordata.shape[0]  # one past the end
-    index = chunk.index._replace(thrust=thrust)
     with pytest.raises(ValueError, match="outside its MjData array"):
-        kernels.fused_slot_kernel(
-            backend._mj_step_address,
-            chunk.model_address,
-            chunk.data_address,
-            0,
-            2,
-            False,
-            2,
-            2,
-            0.0,
-            0.004,
-            0.004,
-            0.01,
-            backend.wind_mps,
-            0.0,
-            1.5,
-            index,
-            chunk.mj_arrays,
-            chunk.controller,
-            chunk.power,
-            chunk.rotor,
-            backend.bemt,
-            backend.timestep_s,
-            chunk.held,
-            chunk.arrival_s,
-            chunk.totals,
-            chunk.status,
-        )
+        _run_kernel_on(backend, chunk.index._replace(thrust=thrust), chunk.held)
+    assert backend.time_s == 0.0  # nothing was stepped
+
+
+@pytest.mark.parametrize(
+    ("field", "message"),
+    [
+        ("qpos", r"PeriodState.qpos and .qvel"),
+        ("thrust_n", r"rotor samples must have shape \(n, 4\)"),
+        ("rotor_sample", r"rotor_sample must have shape \(n, 4, 7\)"),
+        ("preview", r"preview must have shape \(n, 12\)"),
+        ("drag_n", r"vectors must have shape \(n, 3\)"),
+        ("in_flight", r"in_flight and arrival_s"),
+    ],
+)
+def test_kernel_rejects_period_state_of_the_wrong_shape(field: str, message: str) -> None:
+    """Every PeriodState field is shape-checked before the loop indexes it (numba does not)."""
+    backend = MujocoBackend(ONE_UAV)
+    backend.reset(np.array([[[100.0, 100.0]]]))
+    chunk = backend._fused_chunks[0]
+    rows = getattr(chunk.held, field)
+    for wrong in (np.zeros((2, *rows.shape[1:]), rows.dtype), rows[..., :-1].copy()):
+        if wrong.shape == rows.shape or wrong.ndim == 0:
+            continue
+        with pytest.raises(ValueError, match=message):
+            _run_kernel_on(backend, chunk.index, chunk.held._replace(**{field: wrong}))
     assert backend.time_s == 0.0  # nothing was stepped
 
 
