@@ -78,7 +78,43 @@ def complete_spec(
     return spec
 
 
-class MAUPJointEnv(RendersWorld, gym.Env):
+class WorldGeneratorAndSpec:
+    """``np_random`` and ``spec`` of a Gymnasium view of a :class:`BatchedMAUPEnv` (``world``).
+
+    ``np_random`` is the worlds' own generator (their start positions are drawn from it);
+    gymnasium keeps an environment's generator in ``_np_random`` (read by the env checker), so
+    that name is the same property. ``spec`` is the one ``gym.make`` / ``gym.make_vec`` set,
+    checked and completed by :func:`complete_spec` with the view's episode length
+    (:meth:`_episode_slots`).
+    """
+
+    world: BatchedMAUPEnv
+
+    def _episode_slots(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator the worlds' start positions are drawn from."""
+        return self.world.rng
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self.world.rng = value
+
+    _np_random = np_random
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The spec ``gym.make`` set, with ``max_episode_steps`` = the episode length."""
+        return getattr(self, "_spec", None)
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = complete_spec(value, self.world, self._episode_slots())
+
+
+class MAUPJointEnv(WorldGeneratorAndSpec, RendersWorld, gym.Env):
     """Joint MAUP environment: observation = concatenated agent observations (M * obs_dim),
     action = concatenated agent actions (M * 3), reward = sum over UAVs. The episode
     terminates when every UAV has left the area and truncates after T slots
@@ -116,26 +152,8 @@ class MAUPJointEnv(RendersWorld, gym.Env):
             -1.0, 1.0, shape=(m * self.world.action_dim,), dtype=np.float32
         )
 
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The generator the environment draws its start positions from."""
-        return self.world.rng
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self.world.rng = value
-
-    # gymnasium.Env keeps its generator in `_np_random` (read by the env checker): the same one.
-    _np_random = np_random
-
-    @property
-    def spec(self) -> EnvSpec | None:
-        """The spec ``gym.make`` set, with ``max_episode_steps`` = T (see :func:`complete_spec`)."""
-        return getattr(self, "_spec", None)
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = complete_spec(value, self.world, self.world.config.scenario.n_slots)
+    def _episode_slots(self) -> int:
+        return self.world.config.scenario.n_slots
 
     @property
     def np_random_seed(self) -> int | None:

@@ -37,12 +37,11 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.registration import EnvSpec
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from maup_mj.actions import real_array
-from maup_mj.gym_env import complete_spec
+from maup_mj.gym_env import WorldGeneratorAndSpec
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor, check_seed
 
@@ -57,7 +56,7 @@ def batched_info(values: dict[str, np.ndarray], num_envs: int) -> dict[str, np.n
     return info
 
 
-class MAUPVectorEnv(VectorEnv):
+class MAUPVectorEnv(WorldGeneratorAndSpec, VectorEnv):
     """B joint MAUP environments stepped as one batch (see the module docstring).
 
     Args:
@@ -128,25 +127,8 @@ class MAUPVectorEnv(VectorEnv):
         self._autoreset = False
         self._left = np.zeros((self.num_envs, m), dtype=bool)
 
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The generator the worlds' start positions are drawn from."""
-        return self.world.rng
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self.world.rng = value
-
-    _np_random = np_random
-
-    @property
-    def spec(self) -> EnvSpec | None:
-        """The spec ``gym.make_vec`` set, with ``max_episode_steps`` = the episode length."""
-        return getattr(self, "_spec", None)
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = complete_spec(value, self.world, self.max_episode_steps)
+    def _episode_slots(self) -> int:
+        return self.max_episode_steps
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
