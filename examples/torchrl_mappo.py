@@ -22,7 +22,12 @@ import maup_mj
 from maup_mj.optional import require
 
 if TYPE_CHECKING:
+    import torch
+    from tensordict import TensorDictBase
+    from torchrl.data import TensorDictReplayBuffer
     from torchrl.envs import TransformedEnv
+    from torchrl.modules import MultiAgentMLP, ProbabilisticActor
+    from torchrl.objectives import ClipPPOLoss
 
 GROUP = "uav"
 
@@ -59,51 +64,41 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     return train(args)
 
 
-def train(args: argparse.Namespace) -> dict[str, float]:
-    """Train MAPPO for ``args.iterations`` rounds; print and return a summary."""
-    # deferred until the arguments parsed: --help needs none of them
-    import torch
+# The torch and torchrl imports below are deferred until the arguments parsed: --help needs
+# none of them.
+
+
+def _mlp(env: TransformedEnv, n_outputs: int, *, centralised: bool) -> MultiAgentMLP:
+    """Two hidden layers of 64 tanh units per UAV, parameters shared by all UAVs; with
+    ``centralised`` every UAV's output sees all UAVs' observations."""
+    from torch import nn
+    from torchrl.modules import MultiAgentMLP
+
+    return MultiAgentMLP(
+        n_agent_inputs=env.observation_spec[GROUP, "observation"].shape[-1],
+        n_agent_outputs=n_outputs,
+        n_agents=env.full_action_spec[GROUP, "action"].shape[-2],
+        centralised=centralised,
+        share_params=True,
+        depth=2,
+        num_cells=64,
+        activation_class=nn.Tanh,
+    )
+
+
+def make_actor(env: TransformedEnv) -> ProbabilisticActor:
+    """Decentralised stochastic actor (tanh-squashed Gaussian), shared by every UAV."""
     from tensordict.nn import NormalParamExtractor, TensorDictModule
     from torch import nn
-    from torchrl.collectors import Collector
-    from torchrl.data import (
-        LazyTensorStorage,
-        SamplerWithoutReplacement,
-        TensorDictReplayBuffer,
-    )
-    from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
-    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+    from torchrl.modules import ProbabilisticActor, TanhNormal
 
-    torch.manual_seed(args.seed)
-
-    config = maup_mj.MAUPConfig(
-        scenario=maup_mj.ScenarioParams(n_uavs=args.uavs, n_slots=args.slots)
-    )
-    env = make_env(config, args.seed)
-    m = config.scenario.n_uavs
-    obs_dim = env.observation_spec[GROUP, "observation"].shape[-1]
     action_spec = env.full_action_spec[GROUP, "action"]
-    action_dim = action_spec.shape[-1]
-
-    # Decentralised actor, parameters shared by every UAV.
-    actor_net = nn.Sequential(
-        MultiAgentMLP(
-            n_agent_inputs=obs_dim,
-            n_agent_outputs=2 * action_dim,
-            n_agents=m,
-            centralised=False,
-            share_params=True,
-            depth=2,
-            num_cells=64,
-            activation_class=nn.Tanh,
-        ),
-        NormalParamExtractor(),
+    net = nn.Sequential(
+        _mlp(env, 2 * action_spec.shape[-1], centralised=False), NormalParamExtractor()
     )
-    actor = ProbabilisticActor(
+    return ProbabilisticActor(
         TensorDictModule(
-            actor_net,
-            in_keys=[(GROUP, "observation")],
-            out_keys=[(GROUP, "loc"), (GROUP, "scale")],
+            net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "loc"), (GROUP, "scale")]
         ),
         spec=action_spec,
         in_keys=[(GROUP, "loc"), (GROUP, "scale")],
@@ -112,22 +107,71 @@ def train(args: argparse.Namespace) -> dict[str, float]:
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=True,
     )
-    # Centralised critic: every UAV's value from all UAVs' observations.
+
+
+def make_loss(env: TransformedEnv, actor: ProbabilisticActor) -> ClipPPOLoss:
+    """Clipped PPO loss with a centralised critic (each UAV's value from all observations)
+    and GAE (gamma 0.99, lambda 0.95)."""
+    from tensordict.nn import TensorDictModule
+    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
     critic = TensorDictModule(
-        MultiAgentMLP(
-            n_agent_inputs=obs_dim,
-            n_agent_outputs=1,
-            n_agents=m,
-            centralised=True,
-            share_params=True,
-            depth=2,
-            num_cells=64,
-            activation_class=nn.Tanh,
-        ),
+        _mlp(env, 1, centralised=True),
         in_keys=[(GROUP, "observation")],
         out_keys=[(GROUP, "state_value")],
     )
+    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, entropy_coeff=1e-3)
+    loss.set_keys(
+        reward=env.reward_key,
+        action=env.action_key,
+        sample_log_prob=(GROUP, "action_log_prob"),
+        value=(GROUP, "state_value"),
+        done=(GROUP, "done"),
+        terminated=(GROUP, "terminated"),
+    )
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.99, lmbda=0.95)
+    return loss
 
+
+def _update(
+    loss: ClipPPOLoss,
+    optimiser: torch.optim.Optimizer,
+    buffer: TensorDictReplayBuffer,
+    batch: TensorDictBase,
+) -> None:
+    """Advantages of one collected batch, then 2 epochs of 2 minibatches of half of it."""
+    import torch
+
+    with torch.no_grad():
+        loss.value_estimator(
+            batch,
+            params=loss.critic_network_params,
+            target_params=loss.target_critic_network_params,
+        )
+    buffer.extend(batch.reshape(-1))
+    for _ in range(2 * 2):
+        terms = loss(buffer.sample())
+        total = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
+        optimiser.zero_grad()
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
+        optimiser.step()
+
+
+def train(args: argparse.Namespace) -> dict[str, float]:
+    """Train MAPPO for ``args.iterations`` rounds; print and return a summary."""
+    import torch
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
+
+    torch.manual_seed(args.seed)
+    config = maup_mj.MAUPConfig(
+        scenario=maup_mj.ScenarioParams(n_uavs=args.uavs, n_slots=args.slots)
+    )
+    env = make_env(config, args.seed)
+    actor = make_actor(env)
+    loss = make_loss(env, actor)
+    optimiser = torch.optim.Adam(loss.parameters(), lr=3e-4)
     collector = Collector(
         env,
         actor,
@@ -140,36 +184,9 @@ def train(args: argparse.Namespace) -> dict[str, float]:
         sampler=SamplerWithoutReplacement(),
         batch_size=args.frames // 2,
     )
-    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, entropy_coeff=1e-3)
-    loss.set_keys(
-        reward=env.reward_key,
-        action=env.action_key,
-        sample_log_prob=(GROUP, "action_log_prob"),
-        value=(GROUP, "state_value"),
-        done=(GROUP, "done"),
-        terminated=(GROUP, "terminated"),
-    )
-    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.99, lmbda=0.95)
-    optimiser = torch.optim.Adam(loss.parameters(), lr=3e-4)
-
     frames, mean_return = 0, float("nan")
     for batch in collector:
-        with torch.no_grad():
-            loss.value_estimator(
-                batch,
-                params=loss.critic_network_params,
-                target_params=loss.target_critic_network_params,
-            )
-        buffer.extend(batch.reshape(-1))
-        for _ in range(2):  # epochs
-            for _ in range(2):  # minibatches of half the batch
-                sample = buffer.sample()
-                terms = loss(sample)
-                total = terms["loss_objective"] + terms["loss_critic"] + terms["loss_entropy"]
-                optimiser.zero_grad()
-                total.backward()
-                torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
-                optimiser.step()
+        _update(loss, optimiser, buffer, batch)
         collector.update_policy_weights_()
         frames += batch.numel()
         done = batch.get(("next", GROUP, "done"))
