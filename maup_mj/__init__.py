@@ -2,7 +2,9 @@
 monitoring, built around the MAUP / Tiny MAUP paper.
 
 ``import maup_mj`` registers the Gymnasium ids (:data:`GYM_ENV_IDS`, entry points given as
-strings, so nothing else is imported) and offers PettingZoo's module conventions:
+strings, so nothing else is imported; only with ``MUJOCO_GL`` or ``PYOPENGL_PLATFORM`` set is
+MuJoCo imported as well, through :mod:`maup_mj.mujoco_import`, so that no rendering setting
+can break the physics modules' own ``import mujoco``) and offers PettingZoo's module conventions:
 :func:`parallel_env` (a :class:`maup_mj.env.MAUPParallelEnv`) and ``maup_mj.env(**kwargs)``
 (the AEC view, through ``pettingzoo.utils.parallel_to_aec``). ``maup_mj.env`` is also the
 module that defines the parallel environment; calling it builds the AEC environment.

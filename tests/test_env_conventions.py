@@ -37,7 +37,10 @@ def test_import_registers_every_id_without_importing_the_environments():
         "assert env.spec.max_episode_steps == maup_mj.ScenarioParams().n_slots\n"
         "print('ok')\n"
     )
-    result = run_python(code)
+    # With a rendering setting in the environment `import maup_mj` imports MuJoCo on purpose
+    # (maup_mj.mujoco_import.import_early_if_rendering_is_configured).
+    rendering = ("MUJOCO_GL", "PYOPENGL_PLATFORM")
+    result = run_python(code, env={k: v for k, v in os.environ.items() if k not in rendering})
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "ok"
 
