@@ -121,14 +121,15 @@ def test_distributed_target_times_each_executor(
 
 
 def test_every_target_is_a_command_line_choice() -> None:
-    assert set(BENCHMARKS) == {"physics", "kinematic", "render", "distributed", "peer"}
+    assert set(BENCHMARKS) == {"physics", "kinematic", "render", "distributed", "peer", "compare"}
     with pytest.raises(SystemExit):
         main(["bench", "nonsense"])
 
 
-def test_bench_all_leaves_out_the_peer_which_needs_its_own_environment() -> None:
+def test_bench_all_leaves_out_the_peer_and_the_comparison_with_a_revision() -> None:
     assert target_names("all") == ["physics", "kinematic", "render", "distributed"]
     assert target_names("peer") == ["peer"]
+    assert target_names("compare") == ["compare"]
 
 
 def test_the_peer_target_says_how_to_set_the_peer_up(tmp_path: Path) -> None:

@@ -26,16 +26,18 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "render": ("maup_mj.bench.render", "bench_render_target", "print_render"),
     "distributed": ("maup_mj.bench.distributed", "bench_distributed", "print_distributed"),
     "peer": ("maup_mj.bench.peer", "bench_peer", "print_peer"),
+    "compare": ("maup_mj.bench.compare", "bench_compare", "print_compare"),
 }
 """Benchmark name -> (module, run function, print function)."""
 
-SETUP_TARGETS: frozenset[str] = frozenset({"peer"})
-"""Targets that need software the project does not install (``make bench-peer`` sets the peer
-up), left out of ``all``."""
+SETUP_TARGETS: frozenset[str] = frozenset({"peer", "compare"})
+"""Targets left out of ``all``: ``peer`` needs software the project does not install (``make
+bench-peer`` sets the peer up), ``compare`` a git checkout and a revision to compare with."""
 
 TARGET_OPTIONS: dict[str, tuple[str, ...]] = {
     "distributed": ("sweep", "repeats", "max_concurrent"),
     "peer": ("peer_python",),
+    "compare": ("baseline", "rounds", "case", "mode"),
 }
 """Benchmark name -> the ``maup-mj bench`` options (argparse destinations) its run function
 takes as keyword arguments."""
@@ -68,7 +70,8 @@ def _resolve(name: str) -> tuple[Callable[..., dict[str, Any]], Callable[[dict],
 def add_bench_command(subparsers: argparse._SubParsersAction) -> None:
     """Register ``maup-mj bench TARGET [--json] [--seconds S]`` (and the distributed
     target's ``--sweep``, ``--repeats``, ``--max-concurrent``, the peer target's
-    ``--peer-python``)."""
+    ``--peer-python``, the compare target's ``--baseline``, ``--rounds``, ``--case``,
+    ``--mode``)."""
     parser = subparsers.add_parser(
         "bench",
         help="measure throughput (physics stack vs bare MuJoCo, ...)",
@@ -97,6 +100,7 @@ def add_bench_command(subparsers: argparse._SubParsersAction) -> None:
         help="peer target: the interpreter with Crazyflow installed (default .venv-peer/bin/"
         "python, which `make bench-peer` builds)",
     )
+    _add_compare_arguments(parser)
     parser.set_defaults(func=_run_bench)
 
 
@@ -107,6 +111,24 @@ def _add_distributed_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--repeats", type=int, default=2, help="runs per executor (default 2)")
     group.add_argument(
         "--max-concurrent", type=int, default=2, help="trials at once / Ray CPUs (default 2)"
+    )
+
+
+def _add_compare_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the ``compare`` target (:data:`TARGET_OPTIONS`)."""
+    group = parser.add_argument_group(
+        "compare target (this checkout against a revision, in alternating fresh processes)"
+    )
+    group.add_argument("--baseline", default="HEAD", help="git revision (default HEAD)")
+    group.add_argument(
+        "--rounds", type=int, default=6, help="runs of this checkout (default 6; baseline +1)"
+    )
+    group.add_argument("--case", default="32x2", help="WORLDSxDRONES (default 32x2)")
+    group.add_argument(
+        "--mode",
+        choices=("stack", "loop"),
+        default="stack",
+        help="stack: the whole slot loop; loop: mj_step a no-op (default stack)",
     )
 
 

@@ -1,0 +1,81 @@
+"""``maup-mj bench compare``: paired ratios, its options, the baseline's worktree and the
+slot-result fingerprints. The timed end-to-end run compiles a second copy of the kernels
+(minutes), so it is a command to run, not a test; its pieces are tested here."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from maup_mj.bench import compare
+from maup_mj.bench.compare_child import FINGERPRINT_CASES, fingerprint_case
+
+
+def test_each_run_is_compared_with_the_two_baseline_runs_around_it() -> None:
+    ratios = compare.paired_ratios([1.0, 3.0, 2.0], [1.0, 5.0])
+    assert ratios == pytest.approx([0.5, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("baseline", "current"), [([1.0, 1.0], [1.0, 1.0]), ([1.0], [1.0]), ([1.0, 0.0], [1.0])]
+)
+def test_paired_ratios_refuse_runs_that_do_not_alternate(baseline, current) -> None:
+    with pytest.raises(ValueError):
+        compare.paired_ratios(baseline, current)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"rounds": 0}, "--rounds"),
+        ({"rounds": True}, "--rounds"),
+        ({"case": "32"}, "WORLDSxDRONES"),
+        ({"case": "0x2"}, "WORLDSxDRONES"),
+        ({"mode": "bare"}, "--mode"),
+        ({"baseline": "no-such-revision-anywhere"}, "is not a commit"),
+    ],
+)
+def test_bad_options_are_refused_before_anything_runs(options, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        compare.check_options(**options)
+
+
+def test_the_baseline_worktree_imports_from_itself_and_is_removed(tmp_path: Path) -> None:
+    root = compare.repository_root()
+    commit = compare.resolve_revision(root, "HEAD")
+    code = (
+        "import maup_mj, maup_mj.controllers, maup_mj.train, maup_mj.vehicle\n"
+        "print(maup_mj.__file__); print(maup_mj.controllers.__file__)\n"
+        "print(maup_mj.train.__file__)\n"
+    )
+    with compare.baseline_checkout(root, commit) as tree:
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        done = subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=tmp_path,  # python -c puts the working folder first on sys.path
+            check=False,
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
+        for line in done.stdout.split():
+            assert line.startswith(str(tree)), line
+        assert (tree / "maup_mj" / "assets" / "quadrotor.xml").is_file()
+    assert not tree.exists()
+    listed = subprocess.run(
+        ["git", "-C", str(root), "worktree", "list"], capture_output=True, text=True, check=True
+    )
+    assert str(tree) not in listed.stdout
+
+
+def test_a_fingerprint_repeats_and_tells_cases_apart() -> None:
+    speed, still_air = FINGERPRINT_CASES["momentum_fixed_pitch"]
+    first = fingerprint_case(speed, still_air, slots=1)
+    assert fingerprint_case(speed, still_air, slots=1) == first
+    windy = {**still_air, "wind_mps": (3.0, -2.0, 0.5)}
+    assert fingerprint_case(speed, windy, slots=1) != first
