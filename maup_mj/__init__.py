@@ -37,8 +37,9 @@ GYM_ENV_IDS: dict[str, str] = {
     "maup_mj/MAUP-MuJoCo-v1": "mujoco",
 }
 """Registered Gymnasium ids and their backend. Each has an ``entry_point`` (the joint
-single-agent view :class:`maup_mj.gym_env.MAUPJointEnv`) and a ``vector_entry_point`` (B
-worlds in one call, :class:`maup_mj.vector_env.MAUPVectorEnv`), and no ``TimeLimit``: the
+single-agent view :class:`maup_mj.gym_env.MAUPJointEnv`, built by ``maup_mj.gym_env.make_<backend>``)
+and a ``vector_entry_point`` (B worlds in one call, :class:`maup_mj.vector_env.MAUPVectorEnv`,
+built by ``maup_mj.vector_env.make_<backend>``), and no ``TimeLimit``: the
 environment truncates every episode after T = ``config.scenario.n_slots`` slots itself, for
 any config, and ``env.spec.max_episode_steps`` reports that T. ``backend=`` may not name the
 other id's backend (:func:`maup_mj.gym_env.complete_spec`)."""
@@ -52,8 +53,8 @@ def register_envs() -> None:
         if env_id not in gymnasium.registry:
             gymnasium.register(
                 id=env_id,
-                entry_point="maup_mj.gym_env:MAUPJointEnv",
-                vector_entry_point="maup_mj.vector_env:MAUPVectorEnv",
+                entry_point=f"maup_mj.gym_env:make_{backend}",
+                vector_entry_point=f"maup_mj.vector_env:make_{backend}",
                 # No TimeLimit: T = config.scenario.n_slots ends every episode (a fixed cap
                 # would cut a config's longer episodes short).
                 max_episode_steps=None,

@@ -7,7 +7,9 @@ baselines and ``gymnasium.utils.env_checker.check_env``.
 T = ``config.scenario.n_slots`` slots, whatever the config (the environment truncates
 itself), and ``env.spec.max_episode_steps`` reports that T. ``gym.make(id,
 max_episode_steps=k)`` still adds a ``TimeLimit`` of k slots. Each id builds its own backend:
-``backend=`` must not name the other one (:func:`complete_spec`).
+``backend=`` must not name the other one: the ids' entry points (:func:`make_kinematic`,
+:func:`make_mujoco`) refuse it before anything is built, and :func:`complete_spec` checks
+the spec an environment is given.
 
 Version history:
     ``maup_mj/MAUP-v0`` (kinematic backend, eq. 5):
@@ -40,6 +42,43 @@ from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor, check_seed
 
 
+def refuse_another_backend(env_id: str, backend: str) -> None:
+    """Refuse ``backend`` for ``env_id`` when the id is one of :data:`maup_mj.GYM_ENV_IDS`
+    and names another backend.
+
+    Raises:
+        ValueError: naming the id to use instead (``gym.make("maup_mj/MAUP-v0",
+            backend="mujoco")``).
+    """
+    expected = GYM_ENV_IDS.get(env_id)
+    if expected is None or backend == expected:
+        return
+    ids = {name: registered for registered, name in GYM_ENV_IDS.items()}
+    hint = f"use {ids[backend]!r}" if backend in ids else f"its backend is {expected!r}"
+    raise ValueError(
+        f"backend={backend!r} given to {env_id!r}, the id of the {expected} backend; "
+        f"{hint} (each id builds one backend, so results stay comparable by id)"
+    )
+
+
+def registered_id(backend: str) -> str:
+    """The id of :data:`maup_mj.GYM_ENV_IDS` that builds ``backend``."""
+    return next(env_id for env_id, name in GYM_ENV_IDS.items() if name == backend)
+
+
+def make_kinematic(**kwargs: Any) -> MAUPJointEnv:
+    """Entry point of ``maup_mj/MAUP-v0``: :class:`MAUPJointEnv`, refusing another backend
+    before anything is built."""
+    refuse_another_backend(registered_id("kinematic"), kwargs.get("backend", "kinematic"))
+    return MAUPJointEnv(**kwargs)
+
+
+def make_mujoco(**kwargs: Any) -> MAUPJointEnv:
+    """Entry point of ``maup_mj/MAUP-MuJoCo-v1`` (see :func:`make_kinematic`)."""
+    refuse_another_backend(registered_id("mujoco"), kwargs.get("backend", "mujoco"))
+    return MAUPJointEnv(**kwargs)
+
+
 def complete_spec(
     spec: EnvSpec | None, world: BatchedMAUPEnv, episode_slots: int
 ) -> EnvSpec | None:
@@ -63,16 +102,11 @@ def complete_spec(
     """
     if spec is None:
         return None
-    backend = world.backend_name
-    expected = GYM_ENV_IDS.get(spec.id)
-    if expected is not None and backend != expected:
-        ids = {name: env_id for env_id, name in GYM_ENV_IDS.items()}
-        hint = f"use {ids[backend]!r}" if backend in ids else f"its backend is {expected!r}"
+    try:
+        refuse_another_backend(spec.id, world.backend_name)
+    except ValueError:
         world.close()
-        raise ValueError(
-            f"backend={backend!r} given to {spec.id!r}, the id of the {expected} backend; "
-            f"{hint} (each id builds one backend, so results stay comparable by id)"
-        )
+        raise
     if spec.max_episode_steps is None:
         spec = dataclasses.replace(spec, max_episode_steps=int(episode_slots))
     return spec

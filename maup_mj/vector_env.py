@@ -41,7 +41,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from maup_mj.actions import real_array
-from maup_mj.gym_env import WorldGeneratorAndSpec
+from maup_mj.gym_env import WorldGeneratorAndSpec, refuse_another_backend, registered_id
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor, check_seed
 
@@ -211,3 +211,16 @@ class MAUPVectorEnv(WorldGeneratorAndSpec, VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self.world.close()
+
+
+def make_kinematic(**kwargs: Any) -> MAUPVectorEnv:
+    """Vector entry point of ``maup_mj/MAUP-v0``: :class:`MAUPVectorEnv`, refusing another
+    backend before anything is built."""
+    refuse_another_backend(registered_id("kinematic"), kwargs.get("backend", "kinematic"))
+    return MAUPVectorEnv(**kwargs)
+
+
+def make_mujoco(**kwargs: Any) -> MAUPVectorEnv:
+    """Vector entry point of ``maup_mj/MAUP-MuJoCo-v1`` (see :func:`make_kinematic`)."""
+    refuse_another_backend(registered_id("mujoco"), kwargs.get("backend", "mujoco"))
+    return MAUPVectorEnv(**kwargs)

@@ -18,7 +18,7 @@ import pytest
 from helpers import run_python, small_config
 
 import maup_mj
-from maup_mj import gym_env
+from maup_mj import gym_env, vector_env
 from maup_mj.env import MAUPParallelEnv
 from maup_mj.params import MAUPConfig, ScenarioParams
 from maup_mj.task import BatchedMAUPEnv
@@ -118,8 +118,15 @@ def test_an_episode_longer_than_the_default_t_is_not_cut_by_a_time_limit():
         ("maup_mj/MAUP-MuJoCo-v1", "kinematic", "MAUP-v0"),
     ],
 )
-def test_an_id_refuses_the_other_backend(env_id, backend, suggested):
+def test_an_id_refuses_the_other_backend(env_id, backend, suggested, monkeypatch):
     config = small_config(N_SLOTS)
+
+    def not_built(*args, **kwargs):
+        raise AssertionError("the worlds were built before the refusal")
+
+    # The entry points refuse before anything is built (a MuJoCo world takes seconds).
+    monkeypatch.setattr(gym_env, "BatchedMAUPEnv", not_built)
+    monkeypatch.setattr(vector_env, "BatchedMAUPEnv", not_built)
     with pytest.raises(ValueError, match=suggested):
         gym.make(env_id, config=config, backend=backend)
     with pytest.raises(ValueError, match=suggested):
