@@ -20,9 +20,8 @@ from maup_mj.controllers.cascade import quaternion_rows as _quaternion_to_rows
 from maup_mj.controllers.cascade import rotate as _rotate
 from maup_mj.controllers.cascade import rotate_transposed as _rotate_transposed
 from maup_mj.fused_state import N_ROTORS as _N_ROTORS
-from maup_mj.fused_state import ROTOR_SAMPLE_FIELDS as _SAMPLE_FIELDS
 from maup_mj.fused_state import BemtRotors, DroneIndex, MjArrays, PeriodState, SlotTotals
-from maup_mj.motor import motor_step
+from maup_mj.motor import MotorConstants, motor_step, unsaturated_motor_step
 from maup_mj.numba_cache import INLINED_OPTIONS, drop_stale_cache
 
 drop_stale_cache(__file__, [numba_cache.__file__])
@@ -149,8 +148,8 @@ def _sample_rotors(
                 grid.air_density, grid.radius,
             )  # fmt: skip
             values = (hub[0], hub[1], hub[2], v_par, thrust, q_aero, h_force)
-            for k in range(_SAMPLE_FIELDS):
-                sample[i, r, k] = values[k]
+            for k in range(len(values)):
+                sample[k, i, r] = values[k]
 
 
 @_jit_inline
@@ -163,8 +162,8 @@ def _command_speeds(thrust_command: np.ndarray, rotor: BemtRotors, sample: np.nd
     for i in range(omega.shape[0]):
         for r in range(_N_ROTORS):
             omega_cmd[i, r] = speed_for_thrust(
-                tables, grid, thrust_command[i, r], omega[i, r], sample[i, r, 4],
-                sample[i, r, 2], sample[i, r, 3], floor_ct,
+                tables, grid, thrust_command[i, r], omega[i, r], sample[4, i, r],
+                sample[2, i, r], sample[3, i, r], floor_ct,
             )  # fmt: skip
 
 
@@ -178,7 +177,12 @@ def _step_motors_and_apply(
     totals: SlotTotals,
 ) -> None:
     """One motor + ESC step per rotor against its sampled torque; the rotors' forces and
-    torques (with the held drag) into ``qfrc_applied``; energies and peaks accumulated."""
+    torques (with the held drag) into ``qfrc_applied``; energies and peaks accumulated.
+
+    The motor steps run first as one pass over all rotors of :func:`unsaturated_motor_step`
+    (free of branches that the compiler cannot turn into selects, so it runs in SIMD lanes);
+    a rotor whose speed law saturates is stepped again by :func:`motor_step` in the pass
+    over the drones."""
     qfrc = mj_arrays.qfrc_applied
     motor, positions, yaw_signs = rotor.motor, rotor.positions_m, rotor.yaw_signs
     omega, omega_cmd = rotor.speed_radps, rotor.command_radps
@@ -188,17 +192,21 @@ def _step_motors_and_apply(
     index_qvel, index_force = index.qvel, index.force
     axial_j, flight_j, peak_power_w = totals.axial, totals.flight, totals.peak_power_w
     inertia = motor.inertia
+    _unsaturated_motor_pass(dt_s, motor, omega, omega_cmd, sample)
     for i in range(index_qvel.shape[0]):
         force = (0.0, 0.0, 0.0)
         torque = (0.0, 0.0, 0.0)
         power_in = 0.0
         power_shaft = 0.0
         for r in range(_N_ROTORS):
-            hub_x, hub_y, hub_z = sample[i, r, 0], sample[i, r, 1], sample[i, r, 2]
-            v_par = sample[i, r, 3]
-            thrust, q_aero, h_force = sample[i, r, 4], sample[i, r, 5], sample[i, r, 6]
+            hub_x, hub_y, hub_z = sample[0, i, r], sample[1, i, r], sample[2, i, r]
+            v_par = sample[3, i, r]
+            thrust, q_aero, h_force = sample[4, i, r], sample[5, i, r], sample[6, i, r]
             w = omega[i, r]
-            w_new, _, _, _, p_el = motor_step(w, omega_cmd[i, r], q_aero, dt_s, motor)
+            if sample[9, i, r] == 1.0:
+                w_new, p_el = sample[7, i, r], sample[8, i, r]
+            else:
+                w_new, _, _, _, p_el = motor_step(w, omega_cmd[i, r], q_aero, dt_s, motor)
             # Reaction on the airframe: aerodynamic torque plus the torque that spun the
             # rotor up (J dOmega/dt), i.e. the motor's electromagnetic torque net of friction.
             q_motor = q_aero + inertia * (w_new - w) / dt_s
@@ -230,3 +238,24 @@ def _step_motors_and_apply(
         electrical_w[i] = power_in
         flight_j[i] += power_in * dt_s * in_flight[i]
         peak_power_w[i] = max(peak_power_w[i], power_in)
+
+
+@_jit_inline
+def _unsaturated_motor_pass(
+    dt_s: float,
+    motor: MotorConstants,
+    omega: np.ndarray,
+    omega_cmd: np.ndarray,
+    sample: np.ndarray,
+) -> None:
+    """:func:`unsaturated_motor_step` of every rotor against its sampled torque, into the
+    sample's fields 7-9 (new speed, electrical power, solved), as one flat loop over the
+    rotors so that the compiler vectorises it."""
+    speed, command = omega.reshape(-1), omega_cmd.reshape(-1)
+    torque, new_speed = sample[5].reshape(-1), sample[7].reshape(-1)
+    power, solved = sample[8].reshape(-1), sample[9].reshape(-1)
+    for j in range(speed.shape[0]):
+        done, w_new, p_el = unsaturated_motor_step(speed[j], command[j], torque[j], dt_s, motor)
+        new_speed[j] = w_new
+        power[j] = p_el
+        solved[j] = 1.0 if done else 0.0

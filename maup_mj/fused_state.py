@@ -48,8 +48,9 @@ class PeriodState(NamedTuple):
         wind_body_mps: (n, 3) wind in the body frame at the period start [m/s].
         in_flight: (n,) fraction of the period before the reference arrives [-].
         ref_velocity_mps: (n, 3) reference velocity of the last control period [m/s].
-        rotor_sample: (n, 4, :data:`ROTOR_SAMPLE_FIELDS`) the bemt rotors' latest sample,
-            passed between the passes of :func:`maup_mj.bemt_step.bemt_physics_step`.
+        rotor_sample: (:data:`ROTOR_SAMPLE_FIELDS`, n, 4) the bemt rotors' latest sample,
+            passed between the passes of :func:`maup_mj.bemt_step.bemt_physics_step`;
+            field-major, so that a pass over all rotors reads each field contiguously.
         preview: (n, :data:`PREVIEW_FIELDS`) the governor's acceleration previews, passed
             between the passes of the control period start (``compiled._governor_passes``).
     """
@@ -176,9 +177,11 @@ class BemtRotors(NamedTuple):
 N_ROTORS = 4
 """Rotors per drone."""
 
-ROTOR_SAMPLE_FIELDS = 7
+ROTOR_SAMPLE_FIELDS = 10
 """Values per rotor of ``PeriodState.rotor_sample``: hub air velocity (x, y, z; body frame)
-[m/s], edgewise air speed [m/s], thrust [N], aerodynamic torque [N m], H-force [N]."""
+[m/s], edgewise air speed [m/s], thrust [N], aerodynamic torque [N m], H-force [N]; then the
+unsaturated motor step's new speed [rad/s], electrical power [W] and whether it solved the
+step (1.0 or 0.0; :func:`maup_mj.motor.unsaturated_motor_step`)."""
 
 PREVIEW_FIELDS = 12
 """Values per drone of ``PeriodState.preview``: the preview copy's position (3) [m], velocity

@@ -306,6 +306,78 @@ def _bus_power(terminal_voltage_v: float, phase_current_a: float, params: MotorC
 
 
 @_jit_inline
+def _backward_euler_start(
+    omega_radps: float, load_torque_nm: float, dt_s: float, params: MotorConstants
+) -> tuple[float, float]:
+    """(scale, start) of the backward-Euler step omega' = start + scale I(omega'): scale
+    [rad/s per A] = dt K_t / J, start [rad/s] the speed with the loss and load torques applied
+    explicitly."""
+    kt = params.torque_constant
+    scale = dt_s * kt / params.inertia
+    start = omega_radps - scale * (
+        params.no_load_current * _ramp(omega_radps) + load_torque_nm / kt
+    )
+    return scale, start
+
+
+@_jit_inline
+def _piece_line(
+    piece: int, command_radps: float, bus_voltage_v: float, params: MotorConstants
+) -> tuple[float, float]:
+    """(offset [A], slope [A s/rad]) of piece ``piece`` (0-4) of I(omega), affine on it."""
+    kt = params.torque_constant
+    if piece == 0:  # unsaturated speed law
+        gain = params.speed_gain
+        return params.no_load_current * _ramp(command_radps) + gain * command_radps, -gain
+    if piece == 1:  # current limit
+        return params.max_current, 0.0
+    if piece == 2:  # full duty
+        return bus_voltage_v / params.resistance, -kt / params.resistance
+    if piece == 3:  # braking limit (or freewheel at zero current)
+        return (-params.max_current if params.active_braking else 0.0), 0.0
+    return 0.0, -kt / params.resistance  # zero duty, phases shorted
+
+
+@_jit_inline
+def _piece_solution(
+    piece: int,
+    scale: float,
+    start: float,
+    command_radps: float,
+    bus_voltage_v: float,
+    params: MotorConstants,
+) -> tuple[float, float, float, bool]:
+    """``(omega', I(omega'), residual, solved)`` of the step on piece ``piece``: the root of
+    the piece's line, the ESC current there and |omega' - start - scale I(omega')|, which
+    vanishes (``solved``) where the piece is the one I(omega') lies on."""
+    offset, slope = _piece_line(piece, command_radps, bus_voltage_v, params)
+    candidate = (start + scale * offset) / (1.0 - scale * slope)
+    current = _phase_current(candidate, command_radps, bus_voltage_v, params)
+    residual = abs(candidate - start - scale * current)
+    return candidate, current, residual, residual <= 1e-12 * (1.0 + abs(candidate))
+
+
+@_jit_inline
+def _end_of_step(
+    omega_radps: float,
+    current_a: float,
+    command_radps: float,
+    bus_voltage_v: float,
+    params: MotorConstants,
+) -> tuple[float, float, float, float, float]:
+    """The step's returns (:func:`motor_step_at_voltage`) from its solution ``omega_radps``
+    and the current there; the rotor stops at zero speed (the ESC drives one direction)."""
+    new_omega = max(omega_radps, 0.0)
+    current = current_a
+    if new_omega != omega_radps:
+        current = _phase_current(new_omega, command_radps, bus_voltage_v, params)
+    terminal_voltage = params.torque_constant * new_omega + params.resistance * current
+    duty = min(max(terminal_voltage / bus_voltage_v, 0.0), 1.0)
+    power = _bus_power(terminal_voltage, current, params)
+    return new_omega, current, duty, power / bus_voltage_v, power
+
+
+@_jit_inline
 def motor_step_at_voltage(
     omega_radps: float,
     omega_cmd_radps: float,
@@ -330,52 +402,48 @@ def motor_step_at_voltage(
         [0, 1], battery current and power drawn from the battery (``V_bus I_bat``; never
         negative unless regeneration is enabled).
     """
-    kt = params.torque_constant
-    resistance = params.resistance
-    no_load = params.no_load_current
-    gain = params.speed_gain
     command = max(omega_cmd_radps, 0.0)
-    floor = -params.max_current if params.active_braking else 0.0
-
-    # Backward Euler: omega' = start + c I(omega'), with the loss and load torques explicit.
-    scale = dt_s * kt / params.inertia
-    start = omega_radps - scale * (no_load * _ramp(omega_radps) + load_torque_nm / kt)
-
+    scale, start = _backward_euler_start(omega_radps, load_torque_nm, dt_s, params)
     # I(omega) is continuous, non-increasing and affine on each of five pieces, so the root is
     # the one piece solution whose residual vanishes; take the smallest residual.
     best_omega = omega_radps
     best_current = 0.0
     best_residual = math.inf
     for piece in range(5):
-        if piece == 0:  # unsaturated speed law
-            offset, slope = no_load * _ramp(command) + gain * command, -gain
-        elif piece == 1:  # current limit
-            offset, slope = params.max_current, 0.0
-        elif piece == 2:  # full duty
-            offset, slope = bus_voltage_v / resistance, -kt / resistance
-        elif piece == 3:  # braking limit (or freewheel at zero current)
-            offset, slope = floor, 0.0
-        else:  # zero duty, phases shorted
-            offset, slope = 0.0, -kt / resistance
-        candidate = (start + scale * offset) / (1.0 - scale * slope)
-        current = _phase_current(candidate, command, bus_voltage_v, params)
-        residual = abs(candidate - start - scale * current)
+        candidate, current, residual, solved = _piece_solution(
+            piece, scale, start, command, bus_voltage_v, params
+        )
         if residual < best_residual:
             best_residual = residual
             best_omega = candidate
             best_current = current
-        if residual <= 1e-12 * (1.0 + abs(candidate)):
+        if solved:
             break  # this piece solves the step (the unsaturated one, usually the first)
+    return _end_of_step(best_omega, best_current, command, bus_voltage_v, params)
 
-    new_omega = max(best_omega, 0.0)  # the ESC drives one direction; the rotor stops at zero
-    if new_omega == best_omega:
-        current = best_current  # I(best_omega), computed in the loop
-    else:
-        current = _phase_current(new_omega, command, bus_voltage_v, params)
-    terminal_voltage = kt * new_omega + resistance * current
-    duty = min(max(terminal_voltage / bus_voltage_v, 0.0), 1.0)
-    power = _bus_power(terminal_voltage, current, params)
-    return new_omega, current, duty, power / bus_voltage_v, power
+
+@_jit_inline
+def unsaturated_motor_step(
+    omega_radps: float,
+    omega_cmd_radps: float,
+    load_torque_nm: float,
+    dt_s: float,
+    params: MotorConstants,
+) -> tuple[bool, float, float]:
+    """:func:`motor_step` where the ESC's speed law is not saturated, the usual case.
+
+    Returns:
+        ``(solved, new_omega_radps, electrical_power_w)``: where ``solved`` is False the
+        step lies on another piece and only :func:`motor_step` gives it; where it is True
+        the other two are :func:`motor_step`'s, bit for bit (the same operations). Free of
+        loops and early returns, so that a loop over many rotors compiles to SIMD code.
+    """
+    command = max(omega_cmd_radps, 0.0)
+    bus = params.bus_voltage
+    scale, start = _backward_euler_start(omega_radps, load_torque_nm, dt_s, params)
+    candidate, current, _, solved = _piece_solution(0, scale, start, command, bus, params)
+    new_omega, _, _, _, power = _end_of_step(candidate, current, command, bus, params)
+    return solved, new_omega, power
 
 
 @_jit_inline

@@ -403,6 +403,6 @@ def _period_state(count: int, rotors: int) -> PeriodState:
         *(np.zeros((count, 3)) for _ in range(3)),
         np.zeros(count),
         np.zeros((count, 3)),
-        np.zeros((count, rotors, ROTOR_SAMPLE_FIELDS)),
+        np.zeros((ROTOR_SAMPLE_FIELDS, count, rotors)),
         np.zeros((count, PREVIEW_FIELDS)),
     )

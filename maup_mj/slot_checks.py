@@ -69,11 +69,11 @@ def check_slot_arrays(  # noqa: C901
             raise ValueError("PeriodState rotor samples must have shape (n, 4)")
     sample = held.rotor_sample
     if (
-        sample.shape[0] != n
-        or sample.shape[1] != _N_ROTORS
-        or sample.shape[2] != fused_state.ROTOR_SAMPLE_FIELDS
+        sample.shape[0] != fused_state.ROTOR_SAMPLE_FIELDS
+        or sample.shape[1] != n
+        or sample.shape[2] != _N_ROTORS
     ):
-        raise ValueError("PeriodState.rotor_sample must have shape (n, 4, 7)")
+        raise ValueError("PeriodState.rotor_sample must have shape (10, n, 4)")
     if _not_shape(held.preview, n, fused_state.PREVIEW_FIELDS):
         raise ValueError("PeriodState.preview must have shape (n, 12)")
     for vector in (held.drag_n, held.previous_m, held.wind_body_mps, held.ref_velocity_mps):
