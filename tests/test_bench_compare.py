@@ -4,9 +4,7 @@ slot-result fingerprints. The timed end-to-end run compiles a second copy of the
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -44,28 +42,15 @@ def test_bad_options_are_refused_before_anything_runs(options, message) -> None:
         compare.check_options(**options)
 
 
-def test_the_baseline_worktree_imports_from_itself_and_is_removed(tmp_path: Path) -> None:
+def test_the_baseline_worktree_imports_from_itself_and_is_removed() -> None:
     root = compare.repository_root()
     commit = compare.resolve_revision(root, "HEAD")
-    code = (
-        "import maup_mj, maup_mj.controllers, maup_mj.train, maup_mj.vehicle\n"
-        "print(maup_mj.__file__); print(maup_mj.controllers.__file__)\n"
-        "print(maup_mj.train.__file__)\n"
-    )
     with compare.baseline_checkout(root, commit) as tree:
-        env = {**os.environ, "PYTHONPATH": str(tree)}
-        done = subprocess.run(
-            [sys.executable, "-c", code],
-            capture_output=True,
-            text=True,
-            env=env,
-            cwd=tmp_path,  # python -c puts the working folder first on sys.path
-            check=False,
-        )
-        assert done.returncode == 0, done.stderr[-2000:]
-        for line in done.stdout.split():
-            assert line.startswith(str(tree)), line
+        for module, path in compare.run_child(tree, "where").items():
+            assert path.startswith(str(tree)), (module, path)
         assert (tree / "maup_mj" / "assets" / "quadrotor.xml").is_file()
+    mine = compare.run_child(None, "where")["maup_mj"]
+    assert mine.startswith(str(Path(compare.__file__).resolve().parents[2]))
     assert not tree.exists()
     listed = subprocess.run(
         ["git", "-C", str(root), "worktree", "list"], capture_output=True, text=True, check=True

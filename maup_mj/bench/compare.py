@@ -43,6 +43,11 @@ from maup_mj.progress import show_progress
 CHILD = Path(__file__).with_name("compare_child.py")
 """The measuring script run on both sides."""
 
+_RUN_CHILD = "import runpy, sys; runpy.run_path(sys.argv.pop(1), run_name='__main__')"
+"""The child's command: run the script by path, which (unlike ``python FILE``) does not put
+the script's folder first on ``sys.path``, so the ``maup_mj`` imported is the one on
+``PYTHONPATH`` (the baseline's) or installed (this checkout's)."""
+
 LINKED_FOLDERS = ("controllers", "train", "assets")
 """Top-level folders the installed package maps into ``maup_mj`` (pyproject.toml)."""
 
@@ -148,7 +153,7 @@ def run_child(python_path: Path | None, *arguments: str) -> dict[str, Any]:
         )
     with tempfile.TemporaryDirectory() as empty:  # cwd: nothing there shadows an import
         done = subprocess.run(
-            [sys.executable, "-c", CHILD.read_text(), *arguments],
+            [sys.executable, "-c", _RUN_CHILD, str(CHILD), *arguments],
             capture_output=True,
             text=True,
             check=False,

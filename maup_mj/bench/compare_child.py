@@ -1,13 +1,14 @@
 """The measuring side of ``maup-mj bench compare``, run in a fresh interpreter against one
 checkout (the current one, or a baseline revision's put first on ``PYTHONPATH``).
 
-:mod:`maup_mj.bench.compare` runs this file's source with ``python -c``, so that whichever
-``maup_mj`` the interpreter finds is the one measured; the file therefore uses only
+:mod:`maup_mj.bench.compare` runs this file by its path (``runpy.run_path``), so that
+whichever ``maup_mj`` the interpreter finds is the one measured; the file therefore uses only
 interfaces that revisions since the compiled slot loop share (``MujocoBackend`` and the
 physics benchmark's ``reset_inside``, ``_stack_rate`` and ``_loop_rate``).
 
-Two commands, each printing one JSON object:
+Three commands, each printing one JSON object:
 
+* ``where``: the files ``maup_mj``, ``maup_mj.controllers`` and ``maup_mj.train`` come from;
 * ``time MODE WORLDS UAVS SECONDS``: the cost of the slot loop in microseconds per
   drone-step on one thread, ``MODE`` ``stack`` (the full stack: loop and ``mj_step``) or
   ``loop`` (``mj_step`` a no-op); the best of two rounds after a warm-up slot;
@@ -106,14 +107,28 @@ def time_per_drone_step_us(mode: str, n_worlds: int, n_uavs: int, seconds: float
         backend.close()
 
 
+def package_files() -> dict[str, str]:
+    """Where ``maup_mj`` and the subpackages the installed layout maps into it come from."""
+    import maup_mj
+    import maup_mj.controllers
+    import maup_mj.train
+
+    return {
+        module.__name__: str(module.__file__)
+        for module in (maup_mj, maup_mj.controllers, maup_mj.train)
+    }
+
+
 def main(argv: list[str]) -> None:
-    if argv[:1] == ["fingerprint"]:
+    if argv[:1] == ["where"]:
+        print(json.dumps(package_files()))
+    elif argv[:1] == ["fingerprint"]:
         print(json.dumps(fingerprints()))
     elif argv[:1] == ["time"] and len(argv) == 5:
         us = time_per_drone_step_us(argv[1], int(argv[2]), int(argv[3]), float(argv[4]))
         print(json.dumps({"us_per_drone_step": us}))
     else:
-        raise SystemExit("usage: fingerprint | time MODE WORLDS UAVS SECONDS")
+        raise SystemExit("usage: where | fingerprint | time MODE WORLDS UAVS SECONDS")
 
 
 if __name__ == "__main__":
