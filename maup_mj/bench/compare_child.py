@@ -26,6 +26,11 @@ from typing import Any
 
 import numpy as np
 
+import maup_mj
+import maup_mj.controllers
+import maup_mj.train
+from maup_mj.params import MAUPConfig
+
 FINGERPRINT_CASES: dict[str, tuple[float, dict[str, Any]]] = {
     "bemt_stop_10mps": (10.0, {}),
     "bemt_stop_30mps": (30.0, {}),
@@ -43,9 +48,9 @@ drones, one thread unless the case says otherwise."""
 
 def fingerprint_case(speed_mps: float, backend_kwargs: dict[str, Any], slots: int = 3) -> str:
     """SHA-256 (hex) of ``slots`` slots of seeded random hops of up to 60 m."""
+    # deferred: imports mujoco and numba (the `where` command needs neither)
     from maup_mj.bench import physics
     from maup_mj.mujoco_backend import MujocoBackend
-    from maup_mj.params import MAUPConfig
 
     config = MAUPConfig().with_scenario(speed_mps=speed_mps)
     backend = MujocoBackend(config, 4, **{"threads": 1, **backend_kwargs})
@@ -84,9 +89,9 @@ def fingerprints() -> dict[str, str]:
 
 def time_per_drone_step_us(mode: str, n_worlds: int, n_uavs: int, seconds: float) -> float:
     """Microseconds per drone-step of the slot loop on one thread (best of two rounds)."""
+    # deferred: imports mujoco and numba (the `where` command needs neither)
     from maup_mj.bench import physics
     from maup_mj.mujoco_backend import MujocoBackend
-    from maup_mj.params import MAUPConfig
 
     if mode not in ("stack", "loop"):
         raise ValueError(f"mode must be 'stack' or 'loop', got {mode!r}")
@@ -109,10 +114,6 @@ def time_per_drone_step_us(mode: str, n_worlds: int, n_uavs: int, seconds: float
 
 def package_files() -> dict[str, str]:
     """Where ``maup_mj`` and the subpackages the installed layout maps into it come from."""
-    import maup_mj
-    import maup_mj.controllers
-    import maup_mj.train
-
     return {
         module.__name__: str(module.__file__)
         for module in (maup_mj, maup_mj.controllers, maup_mj.train)
