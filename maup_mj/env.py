@@ -73,7 +73,23 @@ def config_with_max_cycles(config: MAUPConfig | None, max_cycles: int | None) ->
     return dataclasses.replace(base, scenario=scenario)
 
 
-class MAUPParallelEnv(RendersWorld, ParallelEnv):
+class WorldGenerator:
+    """``np_random`` of a view of a :class:`BatchedMAUPEnv` (``world``): the worlds' own
+    generator, which their start positions are drawn from."""
+
+    world: BatchedMAUPEnv
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator the worlds' start positions are drawn from."""
+        return self.world.rng
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self.world.rng = value
+
+
+class MAUPParallelEnv(WorldGenerator, RendersWorld, ParallelEnv):
     """M UAVs (agents ``uav_0`` ... ``uav_{M-1}``) monitoring a square area, one slot per step.
 
     Observations, action mapping and rewards are documented in :mod:`maup_mj.task` and
@@ -164,15 +180,6 @@ class MAUPParallelEnv(RendersWorld, ParallelEnv):
 
     def action_space(self, agent: str) -> spaces.Box:
         return self.action_spaces[agent]
-
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The generator the environment draws its start positions from."""
-        return self.world.rng
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self.world.rng = value
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None

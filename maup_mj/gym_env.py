@@ -36,7 +36,7 @@ from gymnasium.envs.registration import EnvSpec
 
 from maup_mj import GYM_ENV_IDS, register_envs
 from maup_mj.actions import real_array
-from maup_mj.env import RENDER_FPS, RENDER_MODES, check_render_mode
+from maup_mj.env import RENDER_FPS, RENDER_MODES, WorldGenerator, check_render_mode
 from maup_mj.env_render import RendersWorld
 from maup_mj.params import MAUPConfig
 from maup_mj.task import BatchedMAUPEnv, Monitor, check_seed
@@ -112,10 +112,10 @@ def complete_spec(
     return spec
 
 
-class WorldGeneratorAndSpec:
+class WorldGeneratorAndSpec(WorldGenerator):
     """``np_random`` and ``spec`` of a Gymnasium view of a :class:`BatchedMAUPEnv` (``world``).
 
-    ``np_random`` is the worlds' own generator (their start positions are drawn from it);
+    ``np_random`` is the worlds' own generator (:class:`~maup_mj.env.WorldGenerator`);
     gymnasium keeps an environment's generator in ``_np_random`` (read by the env checker), so
     that name is the same property. ``spec`` is the one ``gym.make`` / ``gym.make_vec`` set,
     checked and completed by :func:`complete_spec` with the view's episode length
@@ -127,16 +127,7 @@ class WorldGeneratorAndSpec:
     def _episode_slots(self) -> int:
         raise NotImplementedError
 
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The generator the worlds' start positions are drawn from."""
-        return self.world.rng
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self.world.rng = value
-
-    _np_random = np_random
+    _np_random = WorldGenerator.np_random
 
     @property
     def spec(self) -> EnvSpec | None:
