@@ -114,12 +114,15 @@ def _sample_rotors(
     held: PeriodState,
 ) -> None:
     """Each rotor's hub air velocity and table loads at its current speed, into
-    ``held.rotor_sample`` (:data:`~maup_mj.fused_state.ROTOR_SAMPLE_FIELDS`); re-reads qpos and qvel with ``read_state``."""
+    ``held.rotor_sample`` (:data:`~maup_mj.fused_state.ROTOR_SAMPLE_FIELDS`), and each
+    drone's rotation matrix into ``held.body_rows``; re-reads qpos and qvel with
+    ``read_state``."""
     qpos, qvel, _, _, _ = mj_arrays
     ct_table, cq_table, ch_table = rotor.tables
     grid = rotor.grid
     positions, omega = rotor.positions_m, rotor.speed_radps
     held_qpos, held_qvel, sample = held.qpos, held.qvel, held.rotor_sample
+    body_rows = held.body_rows
     index_qpos, index_qvel = index.qpos, index.qvel
     for i in range(index_qpos.shape[0]):
         if read_state:
@@ -130,6 +133,9 @@ def _sample_rotors(
         rows = _quaternion_to_rows(
             held_qpos[i, 3], held_qpos[i, 4], held_qpos[i, 5], held_qpos[i, 6]
         )
+        for a in range(3):
+            for b in range(3):
+                body_rows[i, 3 * a + b] = rows[a][b]
         wind_body = _rotate_transposed(rows, (wind[0], wind[1], wind[2]))
         # Hub air velocity (body frame): body velocity + omega x r_hub - wind.
         v_body = _rotate_transposed(rows, (held_qvel[i, 0], held_qvel[i, 1], held_qvel[i, 2]))
@@ -187,7 +193,7 @@ def _step_motors_and_apply(
     motor, positions, yaw_signs = rotor.motor, rotor.positions_m, rotor.yaw_signs
     omega, omega_cmd = rotor.speed_radps, rotor.command_radps
     electrical_j, shaft_j, electrical_w = rotor.electrical_j, rotor.shaft_j, rotor.electrical_w
-    held_qpos, drag_n, in_flight = held.qpos, held.drag_n, held.in_flight
+    body_rows, drag_n, in_flight = held.body_rows, held.drag_n, held.in_flight
     sample = held.rotor_sample
     index_qvel, index_force = index.qvel, index.force
     axial_j, flight_j, peak_power_w = totals.axial, totals.flight, totals.peak_power_w
@@ -226,8 +232,10 @@ def _step_motors_and_apply(
             power_in += p_el
             power_shaft += q_aero * w
             axial_j[i, r] += thrust * hub_z * dt_s
-        rows = _quaternion_to_rows(
-            held_qpos[i, 3], held_qpos[i, 4], held_qpos[i, 5], held_qpos[i, 6]
+        rows = (
+            (body_rows[i, 0], body_rows[i, 1], body_rows[i, 2]),
+            (body_rows[i, 3], body_rows[i, 4], body_rows[i, 5]),
+            (body_rows[i, 6], body_rows[i, 7], body_rows[i, 8]),
         )
         force_world = _rotate(rows, force)
         for c in range(3):

@@ -53,6 +53,9 @@ class PeriodState(NamedTuple):
             field-major, so that a pass over all rotors reads each field contiguously.
         preview: (n, :data:`PREVIEW_FIELDS`) the governor's acceleration previews, passed
             between the passes of the control period start (``compiled._governor_passes``).
+        body_rows: (n, 9) each drone's rotation matrix (body to world, rows in turn) of the
+            current physics step, computed once by the bemt rotors' first pass and used again
+            by their last.
     """
 
     qpos: np.ndarray
@@ -67,6 +70,7 @@ class PeriodState(NamedTuple):
     ref_velocity_mps: np.ndarray
     rotor_sample: np.ndarray
     preview: np.ndarray
+    body_rows: np.ndarray
 
 
 class SlotTotals(NamedTuple):

@@ -405,4 +405,5 @@ def _period_state(count: int, rotors: int) -> PeriodState:
         np.zeros((count, 3)),
         np.zeros((ROTOR_SAMPLE_FIELDS, count, rotors)),
         np.zeros((count, PREVIEW_FIELDS)),
+        np.zeros((count, 9)),
     )

@@ -76,6 +76,8 @@ def check_slot_arrays(  # noqa: C901
         raise ValueError("PeriodState.rotor_sample must have shape (10, n, 4)")
     if _not_shape(held.preview, n, fused_state.PREVIEW_FIELDS):
         raise ValueError("PeriodState.preview must have shape (n, 12)")
+    if _not_shape(held.body_rows, n, 9):
+        raise ValueError("PeriodState.body_rows must have shape (n, 9)")
     for vector in (held.drag_n, held.previous_m, held.wind_body_mps, held.ref_velocity_mps):
         if _not_shape(vector, n, 3):
             raise ValueError("PeriodState vectors must have shape (n, 3)")

@@ -288,6 +288,7 @@ def test_kernel_rejects_an_index_outside_mjdata() -> None:
         ("thrust_n", r"rotor samples must have shape \(n, 4\)"),
         ("rotor_sample", r"rotor_sample must have shape \(10, n, 4\)"),
         ("preview", r"preview must have shape \(n, 12\)"),
+        ("body_rows", r"body_rows must have shape \(n, 9\)"),
         ("drag_n", r"vectors must have shape \(n, 3\)"),
         ("in_flight", r"in_flight and arrival_s"),
     ],

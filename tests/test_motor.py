@@ -23,6 +23,7 @@ from maup_mj.motor import (
     speed_droop,
     steady_state,
     steady_state_at_voltage,
+    unsaturated_motor_step,
 )
 from maup_mj.params import CONTROL_HZ
 
@@ -426,3 +427,22 @@ def test_unit_efficiency_is_allowed_and_unknown_fields_rejected(params: MotorPar
     with pytest.raises(ValueError, match="unknown"):
         load_motor_params(inductance_h=1e-5)
     assert load_motor_params(esc_efficiency=0.9).sources["esc_efficiency"] == "set by the caller"
+
+
+def test_the_unsaturated_step_is_motor_step_bit_for_bit_where_it_solves(packed) -> None:
+    """The fused loop's SIMD pass trusts unsaturated_motor_step wherever it reports solved and
+    steps the other rotors with motor_step: both must agree exactly there."""
+    rng = np.random.default_rng(3)
+    solved_count = 0
+    samples = 4000
+    for _ in range(samples):
+        omega = float(rng.uniform(0.0, 1200.0))
+        command = float(rng.choice([rng.uniform(-50.0, 1200.0), omega + rng.normal(0.0, 5.0)]))
+        load = float(rng.uniform(-0.05, 0.6))
+        solved, new_omega, power = unsaturated_motor_step(omega, command, load, DT, packed)
+        full = motor_step(omega, command, load, DT, packed)
+        if solved:
+            solved_count += 1
+            assert (new_omega, power) == (full[0], full[4]), (omega, command, load)
+    # Both branches occur: small speed errors stay on the speed law, large ones saturate.
+    assert 0 < solved_count < samples
