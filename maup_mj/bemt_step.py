@@ -27,6 +27,9 @@ from maup_mj.numba_cache import INLINED_OPTIONS, drop_stale_cache
 drop_stale_cache(__file__, [numba_cache.__file__])
 _jit_inline = njit(**INLINED_OPTIONS)
 
+_SLOPE_STEP = 1.01
+"""Relative rotor speed of the speed command's second table lookup (its slope) [-]."""
+
 
 @_jit_inline
 def speed_for_thrust(
@@ -41,10 +44,14 @@ def speed_for_thrust(
 ) -> float:
     """Rotor speed [rad/s] for a commanded thrust at the rotor's current inflow.
 
-    One Newton step in log space from the current speed: T ~ Omega^n locally, with the
-    exponent n measured by a second table lookup 1 % faster (at a fixed inflow velocity n is
+    One Newton step from the current speed on the table's thrust curve at this inflow:
+    Omega_cmd = Omega + (T_cmd - T) / (dT/dOmega), with the slope measured by a second table
+    lookup 1 % faster. At a fixed inflow velocity the local exponent n = dln T / dln Omega is
     not 2, since the inflow ratios change with Omega; assuming 2 makes the command overshoot
-    and the motors chatter at high speed).
+    and the motors chatter at high speed. The slope is bounded to n in [1, 4], which also
+    keeps the command positive (Omega_cmd >= Omega (1 - 1/n)). The step is linear rather than
+    in log space (Omega (T_cmd / T)^(1/n)), which needs no ``log`` or ``pow``; the two agree to
+    second order in T_cmd / T - 1, and the ESC and the outer loops absorb the rest.
     """
     if not thrust_command_n > 0.0:
         return 0.0
@@ -52,18 +59,19 @@ def speed_for_thrust(
         return math.sqrt(thrust_command_n / floor_per_speed_sq)
     faster, _, _ = rotor_loads_from_table(
         tables[0], tables[1], tables[2], grid.mu_z_min, grid.mu_z_step,
-        grid.mu_x_min, grid.mu_x_step, 1.01 * omega_radps, v_perp_mps, v_par_mps,
+        grid.mu_x_min, grid.mu_x_step, _SLOPE_STEP * omega_radps, v_perp_mps, v_par_mps,
         grid.air_density, grid.radius,
     )  # fmt: skip
-    exponent = math.log(max(faster, 1e-9) / thrust_n) / math.log(1.01)
+    # n = (dT / T) / (dOmega / Omega), from the finite difference, bounded to [1, 4].
+    exponent = (faster - thrust_n) / ((_SLOPE_STEP - 1.0) * thrust_n)
     exponent = min(max(exponent, 1.0), 4.0)
-    return omega_radps * (thrust_command_n / thrust_n) ** (1.0 / exponent)
+    return omega_radps * (1.0 + (thrust_command_n / thrust_n - 1.0) / exponent)
 
 
 # The step runs in three passes over the drones (the rotors' loads, their speed commands, the
 # motors and forces), each rotor's values kept in PeriodState.rotor_sample between passes:
-# every rotor's long chain of dependent operations (table lookups, log and pow of the speed
-# command, the motor step) is then independent of its neighbours' in the instruction stream,
+# every rotor's long chain of dependent operations (table lookups, the speed command, the
+# motor step) is then independent of its neighbours' in the instruction stream,
 # so the CPU overlaps them; one pass per drone ran each rotor's chain after the previous
 # rotor's (docs/scaling.md has the measurement; the results are bit-identical, since every
 # rotor's own operations run in the same order).
@@ -90,8 +98,8 @@ def bemt_physics_step(
     the axial power are accumulated.
 
     With ``command`` the mixer's thrusts ``thrust_command`` (n, 4) [N] become rotor speed
-    commands by :func:`speed_for_thrust`: one Newton step in log space of the table inverse at
-    the rotor's current inflow, Omega_cmd = Omega (T_cmd / T(Omega))^(1/n) with the local
+    commands by :func:`speed_for_thrust`: one Newton step on the table's thrust curve at the
+    rotor's current inflow, Omega_cmd = Omega (1 + (T_cmd / T(Omega) - 1) / n) with the local
     exponent n measured 1 % faster (the ESC and the outer loops absorb the rest).
     ``read_state`` re-reads qpos and qvel (False right after a control period start, which has
     just read them).
@@ -147,7 +155,8 @@ def _sample_rotors(
                 v_body[1] + spin[1] - wind_body[1],
                 v_body[2] + spin[2] - wind_body[2],
             )
-            v_par = math.hypot(hub[0], hub[1])
+            # Not math.hypot: libm's overflow-safe hypot is slow, and no speed here overflows.
+            v_par = math.sqrt(hub[0] * hub[0] + hub[1] * hub[1])
             thrust, q_aero, h_force = rotor_loads_from_table(
                 ct_table, cq_table, ch_table, grid.mu_z_min, grid.mu_z_step,
                 grid.mu_x_min, grid.mu_x_step, omega[i, r], hub[2], v_par,

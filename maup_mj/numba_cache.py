@@ -29,6 +29,7 @@ KERNEL_OPTIONS: dict[str, Any] = {
     "nogil": True,
     "error_model": "numpy",
     "_nrt": False,
+    "fastmath": {"nsz", "arcp", "contract", "afn", "reassoc"},
 }
 """numba options of the slot loop's kernels: ``njit(**KERNEL_OPTIONS)``.
 
@@ -41,7 +42,14 @@ KERNEL_OPTIONS: dict[str, Any] = {
   touch belongs to their caller for the whole call, so the atomic increment and decrement
   numba would otherwise emit for every array taken out of a tuple, bound to a name or passed
   to a call buy nothing. They took 28 % of the loop's time with one drone per model and 18 %
-  with eight (perf, the loop alone, ``mj_step`` a no-op); docs/scaling.md has the figures.
+  with eight (perf, the loop alone, ``mj_step`` a no-op); docs/scaling.md has the figures;
+* ``fastmath``: LLVM may reassociate, contract to fused multiply-adds, use reciprocals and
+  faster approximations of libm functions, and ignore the sign of zero: the loop alone ran
+  0.79 times as long (docs/scaling.md). Not the two flags that assume no NaNs and no
+  infinities (``nnan``, ``ninf``), under which the loop's finiteness checks
+  (:mod:`maup_mj.finite`) could be compiled away. Results then depend on the order LLVM
+  chooses, so they are reproducible on one build of numba and llvmlite on one CPU family,
+  not bit-identical to an unoptimised evaluation of the same formulas.
 
 numba keys its cache on a kernel's source, not on its options, so every module that compiles
 with these lists this module among its cache dependencies (:func:`drop_stale_cache`).
