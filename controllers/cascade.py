@@ -137,7 +137,7 @@ def velocity_command(
     vy = ref_velocity[1] + kp[1] * (ref_position[1] - position[1])
     vz = ref_velocity[2] + kp[2] * (ref_position[2] - position[2])
     limit = min(speed_limit, params.max_speed_xy)
-    scale = min(1.0, limit / max(math.hypot(vx, vy), 1e-9))
+    scale = min(1.0, limit / max(math.sqrt(vx * vx + vy * vy), 1e-9))  # hypot is slower
     max_z = params.max_speed_z
     return (vx * scale, vy * scale, clip(vz, -max_z, max_z))
 
@@ -172,7 +172,7 @@ def acceleration_command(
         min(params.max_accel_xy, lift * params.tan_tilt),
         math.sqrt(max(max_thrust_accel * max_thrust_accel - lift * lift, 0.0)),
     )
-    xy_scale = min(1.0, xy_limit / max(math.hypot(ax, ay), 1e-9))
+    xy_scale = min(1.0, xy_limit / max(math.sqrt(ax * ax + ay * ay), 1e-9))
     ax *= xy_scale
     ay *= xy_scale
     # Conditional integration: freeze the axes whose command was limited.

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import fields
+from dataclasses import fields, replace
 
 import mujoco
 import numpy as np
@@ -190,9 +190,10 @@ class MujocoBackend(PicklableBackend):
         self._build_rotor_power()
         self.threads = threads
         self._thread_pool: ThreadPoolExecutor | None = None
+        self.bemt = rotor_model == "bemt"
+        self._build_propulsion()
         self._build_control(gains, waypoint_mode)
         self._skip_unused_physics(skip_unused_physics)
-        self._build_propulsion()
         self._physics_steps = 0
         self._is_reset = False
         self._build_fused_chunks()
@@ -248,12 +249,13 @@ class MujocoBackend(PicklableBackend):
     def _build_control(self, gains: ControllerGains, waypoint_mode: str) -> None:
         """Cascaded PID, reference governor and the compiled rotor power buffers."""
         props = self.vehicle.to_controller(self.drag_coefficient_kgpm)
+        if self.propulsion is not None:  # the mixer's k_m: the propeller's own Q / T
+            props = replace(props, yaw_moment_m=self.propulsion.hover_torque_per_thrust_m)
         n = self._n
         self.controller = CascadedPIDController(props, gains, n, self.control_period_s)
         self.reference = ReferenceGovernor(n, waypoint_mode)
         self.waypoint_mode = waypoint_mode
         self._compiled_power = RotorPowerBuffers(self.power_model, n)
-        self.bemt = self.rotor_model == "bemt"
 
     def _skip_unused_physics(self, skip: bool) -> None:
         """Skip the MuJoCo stages that cannot change a flight (see flight_disable_flags)."""
@@ -266,11 +268,10 @@ class MujocoBackend(PicklableBackend):
 
     def _build_propulsion(self) -> None:
         """The bemt propulsion unit (if used) and the per-drone rotor and scratch buffers."""
-        self.propulsion: Propulsion | None = None
-        if self.bemt:
-            self.propulsion = Propulsion.default(
-                self.config.power.air_density_kgpm3, self.vehicle.hover_thrust_n
-            )
+        density, hover_thrust = self.config.power.air_density_kgpm3, self.vehicle.hover_thrust_n
+        self.propulsion: Propulsion | None = (
+            Propulsion.default(density, hover_thrust) if self.bemt else None
+        )
         n, rotors = self._n, self.vehicle.n_rotors
         self.rotor_speed_radps = np.zeros((n, rotors))
         self._rotor_speed_cmd = np.zeros((n, rotors))

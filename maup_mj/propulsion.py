@@ -112,6 +112,13 @@ class Propulsion:
         return thrust / (self.air_density_kgpm3 * np.pi * radius**4)
 
     @property
+    def hover_torque_per_thrust_m(self) -> float:
+        """Shaft torque per newton of thrust at zero inflow, Q / T = R C_Q / C_T [m]: the
+        propeller's yaw moment k_m (independent of the speed, as the table assumes)."""
+        thrust, torque, _ = self.table.loads(1.0, 0.0, 0.0, self.air_density_kgpm3)
+        return float(torque / thrust)
+
+    @property
     def hover_speed_radps(self) -> float:
         """Rotor speed giving the hover thrust in still air [rad/s] (from the table)."""
         radius = self.table.radius_m

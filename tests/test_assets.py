@@ -159,10 +159,14 @@ def test_thrust_acts_along_rotor_axis(model: mujoco.MjModel) -> None:
     np.testing.assert_allclose(data.qacc[:3], [0.0, 0.0, expected], atol=1e-9)
 
 
-def test_documented_mixer_yaw_coefficient_against_the_bemt_plant(model: mujoco.MjModel) -> None:
-    """assets/README.md and docs/physics.md: with the bemt rotor the plant's Q / T at hover is
-    0.02077 m; each power set's k_m misses it by the documented amount."""
-    from maup_mj.params import power_params
+def test_the_mixer_yaw_coefficient_is_the_plant_s_own(model: mujoco.MjModel) -> None:
+    """docs/physics.md: with the bemt rotor the plant's Q / T at hover is 0.02077 m and the
+    mixer's k_m is that value whatever the power set; with a momentum rotor the mixer's k_m is
+    the power set's (P0 + Pi) / (Omega_h W), which is also the plant's yaw coefficient."""
+    from dataclasses import replace
+
+    from maup_mj.mujoco_backend import MujocoBackend
+    from maup_mj.params import MAUPConfig, power_params
     from maup_mj.propulsion import Propulsion
 
     vehicle = read_vehicle(model)
@@ -171,14 +175,15 @@ def test_documented_mixer_yaw_coefficient_against_the_bemt_plant(model: mujoco.M
     thrust, torque, _ = propulsion.table.loads(propulsion.hover_speed_radps, 0.0, 0.0, rho)
     plant = torque / thrust
     assert round(plant, 5) == 0.02077
-    documented = {  # k_m [m], its offset from the plant [%], the realised yaw-gain factor
-        "paper": (0.02063, -0.7, 1.007),
-        "zeng": (0.01405, -32.0, 1.48),
-        "fitted": (0.02857, 38.0, 0.73),
-    }
-    for name, (k_m, off_pct, gain_factor) in documented.items():
+    assert propulsion.hover_torque_per_thrust_m == pytest.approx(plant, rel=1e-12)
+    power_set_k_m = {"paper": 0.02063, "zeng": 0.01405, "fitted": 0.02857}  # docs/physics.md
+    for name, k_m in power_set_k_m.items():
         power = power_params(name)
+        config = replace(MAUPConfig().with_scenario(n_uavs=1), power=power)
+        bemt = MujocoBackend(config, rotor_model="bemt", threads=1)
+        assert bemt.controller.props.yaw_moment_m == pytest.approx(plant, rel=1e-12), name
+        momentum = MujocoBackend(config, rotor_model="momentum-constant-speed", threads=1)
         computed = yaw_moment_for_power(vehicle, power.hover_power_w, power.tip_speed_mps)
         assert round(computed, 5) == k_m, name
-        assert 100 * (computed / plant - 1) == pytest.approx(off_pct, abs=0.5), name
-        assert plant / computed == pytest.approx(gain_factor, abs=0.005), name
+        assert momentum.controller.props.yaw_moment_m == pytest.approx(computed, rel=1e-12)
+        assert momentum.vehicle.yaw_moment_m == pytest.approx(computed, rel=1e-12), name

@@ -243,3 +243,33 @@ def test_table_and_check_literals_are_the_vehicles_hover_point() -> None:
         inspect.signature(rotor_checks.measured_coefficient_check).parameters["hover_rpm"].default
     )
     assert default_rpm == pytest.approx(hover_rpm, rel=2e-3)
+
+
+@pytest.mark.parametrize(
+    ("v_perp_mps", "v_par_mps"), [(0.0, 0.0), (-2.0, 5.0), (1.0, 20.0), (0.0, 30.0)]
+)
+def test_speed_command_is_a_newton_step_on_the_table(v_perp_mps: float, v_par_mps: float) -> None:
+    """bemt_step.speed_for_thrust: the current speed for the current thrust; within a
+    Newton step's second-order error of the table's inverse for nearby commands; never
+    negative, even for a command near zero."""
+    from maup_mj.bemt_step import speed_for_thrust
+    from maup_mj.propulsion import Propulsion
+
+    propulsion = Propulsion.default(SEA_LEVEL_AIR_DENSITY_KGPM3, 5.0)
+    table, grid = propulsion.table, propulsion.grid()
+    floor = 0.25 * grid.hover_ct * grid.air_density * math.pi * grid.radius**4
+    omega = 1.1 * propulsion.hover_speed_radps
+    thrust, _, _ = table.loads(omega, v_perp_mps, v_par_mps)
+
+    def command(thrust_command_n: float) -> float:
+        return speed_for_thrust(
+            table.arrays(), grid, thrust_command_n, omega, thrust, v_perp_mps, v_par_mps, floor
+        )
+
+    assert command(thrust) == omega
+    for ratio in (0.9, 0.98, 1.02, 1.1):
+        reached, _, _ = table.loads(command(ratio * thrust), v_perp_mps, v_par_mps)
+        miss = abs(reached / (ratio * thrust) - 1.0)
+        assert miss < (ratio - 1.0) ** 2, ratio  # second order in the step
+    assert 0.0 < command(1e-6 * thrust) < omega
+    assert command(0.0) == 0.0

@@ -212,16 +212,18 @@ def level_flight_power_w(rotor_model: str, speeds_mps: Iterable[float]) -> list[
 def fit_power_params(level_rows: list[dict[str, float]], tip_speed_mps: float) -> PowerParams:
     """Eq. 4's P0, Pi, v0 and d0 fitted to measured level-flight powers (least squares).
 
-    s, A and rho stay the paper's (so d0 is comparable with Table I's 0.6), U_tip is the
-    vehicle's hover tip speed, the weight 20 N.
+    Each power is paired with the speed the vehicle really flew (``flown_speed_mps``), which
+    falls short of the commanded one in fast flight with the bemt rotor (docs/physics.md,
+    "Known limits"). s, A and rho stay the paper's (so d0 is comparable with Table I's 0.6),
+    U_tip is the vehicle's hover tip speed, the weight 20 N.
 
     Args:
-        level_rows: Rows of :func:`level_flight_power_w` (``speed_mps``, ``power_w``).
+        level_rows: Rows of :func:`level_flight_power_w` (``flown_speed_mps``, ``power_w``).
         tip_speed_mps: Hover blade tip speed of the rotor [m/s].
     """
     from scipy.optimize import least_squares
 
-    speeds = np.array([row["speed_mps"] for row in level_rows])
+    speeds = np.array([row["flown_speed_mps"] for row in level_rows])
     powers = np.array([row["power_w"] for row in level_rows])
     base = replace(PAPER_POWER, name="fitted", tip_speed_mps=float(tip_speed_mps))
 
@@ -336,8 +338,10 @@ def random_slot_ratio(
 
 
 def _level_error_pct(rows: list[dict[str, float]], power: PowerParams) -> float:
+    """Largest error of eq. 4 against the measured level-flight powers, at the flown speeds
+    [%]."""
     errors = [
-        abs(row["power_w"] / propulsion_power_w(row["speed_mps"], power) - 1.0) * 100.0
+        abs(row["power_w"] / propulsion_power_w(row["flown_speed_mps"], power) - 1.0) * 100.0
         for row in rows
     ]
     return float(max(errors))
