@@ -173,9 +173,8 @@ $(PT)/v%/kinematic-maup.pt: | $(VENV)/.installed
 		--overwrite --no-progress --no-tensorboard
 	cp $(PT)/v$*/train-kinematic-maup/checkpoints/best.pt $@
 
-# The committed report's (reports/physics-training/) MAUP and DDPG runs took
-# PHYS_EPISODES=400 at 10 m/s and PHYS_EPISODES=240 at 15 and 20 m/s (session time); every
-# one was stable after 80 episodes.
+# The committed report's (reports/physics-training/) runs all took the default
+# PHYS_EPISODES=400.
 physics-baselines: $(foreach v,10 15 20,$(PT)/v$(v)/physics-maup.pt $(PT)/v$(v)/physics-ddpg.pt \
 	$(PT)/v$(v)/kinematic-maup.pt) $(PT)/v15/physics-maup-s13.pt
 

@@ -335,7 +335,11 @@ def test_kernel_rejects_wrong_shapes(model_vehicle: QuadrotorProperties) -> None
 def test_governed_step_matches_governor_then_numpy_controller(
     model_vehicle: QuadrotorProperties, mode: str, n: int
 ) -> None:
-    """One compiled call (governor + cascade) == the governor stepped alone, then the oracle."""
+    """One compiled call (governor + cascade) == the governor stepped alone, then the oracle.
+
+    To rounding, not bit for bit: the kernels are compiled with fast-math flags
+    (``numba_cache.KERNEL_OPTIONS``), so LLVM may order the governor's arithmetic differently
+    where it is inlined into the fused call."""
     rng = np.random.default_rng(5)
     start = rng.uniform(-100.0, 100.0, (n, 3))
     goal = start + rng.normal(0.0, 30.0, (n, 3))
@@ -372,7 +376,7 @@ def test_governed_step_matches_governor_then_numpy_controller(
         exp = oracle(state, ref, yaw)
         sample = compiled.reference_sample
         for name in ReferenceSample._fields:
-            np.testing.assert_array_equal(getattr(sample, name), getattr(ref, name), name)
+            assert_close(getattr(sample, name), getattr(ref, name), name)
         assert_close(thrust, exp.thrusts_n, "thrusts")
         np.testing.assert_array_equal(compiled.diagnostics.saturated, exp.saturated)
         assert_close(compiled.diagnostics.tilt_rad, exp.tilt_rad, "tilt")
@@ -381,7 +385,7 @@ def test_governed_step_matches_governor_then_numpy_controller(
         assert_close(compiled.rate_integral_radps2, oracle.rate_integral_radps2, "rate int")
         moving_seen |= bool(np.any(np.abs(acceleration) > 0.0))
     assert moving_seen
-    np.testing.assert_array_equal(fused.state.position_m, alone.state.position_m)
+    assert_close(fused.state.position_m, alone.state.position_m, "governor position")
 
 
 _PLAIN_PYTHON_RUN = """
