@@ -22,7 +22,8 @@ billiard path, and ``maup-mj eval --policy physics-oracle --backend mujoco`` mea
 it gets (the check the bound needs). The area constraint does not bind: d* <= d_max <= S / 2.
 
 Curves are cached in memory and on disk (:func:`maup_mj.propulsion.cache_dir`), keyed by the
-scenario, power set, rotor model, waypoint mode and the source of the physics modules.
+scenario, power set, rotor model, waypoint mode, the source of the physics modules (with the
+kernels' compile options) and the packaged data files.
 """
 
 from __future__ import annotations
@@ -73,8 +74,10 @@ class SlotEnergyCurve:
         return self.distances_m[k], float(energies[k])
 
 
-@functools.cache
-def _physics_source_hash() -> str:
+def physics_sources() -> list[Path]:
+    """The files whose content a measured slot-energy curve depends on: the physics, controller
+    and backend modules (with :mod:`maup_mj.numba_cache`, the kernels' compile options, and
+    :mod:`maup_mj.propulsion`, the mixer's k_m) and the packaged data (propeller, motor)."""
     # deferred: imports mujoco, numba (only the source files of these modules are hashed)
     from maup_mj import (
         bemt,
@@ -90,25 +93,29 @@ def _physics_source_hash() -> str:
         mujoco_divergence,
         mujoco_pickling,
         mujoco_slot,
+        numba_cache,
         propeller,
+        propulsion,
         rotor_power,
         rotor_table,
     )
     from maup_mj.controllers import cascade, cascade_data, governor
 
-    digest = hashlib.sha256()
-    physics = (bemt, bemt_step, compiled, fused_state, motor, mujoco_backend, rotor_power)
-    controllers = (cascade, cascade_data, governor)
-    rotor_parts = (induced_velocity, momentum_rotor, propeller, rotor_table)
-    backend_parts = (
-        mujoco_arguments,
-        mujoco_chunks,
-        mujoco_divergence,
-        mujoco_pickling,
-        mujoco_slot,
+    modules = (
+        *(bemt, bemt_step, compiled, fused_state, motor, mujoco_backend, rotor_power),
+        *(cascade, cascade_data, governor),
+        *(induced_velocity, momentum_rotor, numba_cache, propeller, propulsion, rotor_table),
+        *(mujoco_arguments, mujoco_chunks, mujoco_divergence, mujoco_pickling, mujoco_slot),
     )
-    for module in (*physics, *controllers, *rotor_parts, *backend_parts):
-        digest.update(Path(module.__file__).read_bytes())
+    data = sorted((Path(bemt.__file__).parent / "data").glob("*.json"))
+    return [Path(module.__file__) for module in modules] + data
+
+
+@functools.cache
+def _physics_source_hash() -> str:
+    digest = hashlib.sha256()
+    for path in physics_sources():
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 

@@ -176,7 +176,7 @@ def test_the_mixer_yaw_coefficient_is_the_plant_s_own(model: mujoco.MjModel) -> 
     plant = torque / thrust
     assert round(plant, 5) == 0.02077
     assert propulsion.hover_torque_per_thrust_m == pytest.approx(plant, rel=1e-12)
-    power_set_k_m = {"paper": 0.02063, "zeng": 0.01405, "fitted": 0.02857}  # docs/physics.md
+    power_set_k_m = {"paper": 0.02063, "zeng": 0.01405, "fitted": 0.02875}  # assets/README.md
     for name, k_m in power_set_k_m.items():
         power = power_params(name)
         config = replace(MAUPConfig().with_scenario(n_uavs=1), power=power)

@@ -50,3 +50,19 @@ def test_physics_oracle_flies_its_bound(mode: str) -> None:
     excess = (first - steady + turns) / (config.scenario.n_slots * steady)
     assert 1.0 - 1e-3 <= result["physics_ratio"] < (1.0 + excess) * 1.03
     assert result["physics_bound_j"] == pytest.approx(physics_bound_j(config, "bemt", mode))
+
+
+def test_cached_curves_are_keyed_on_every_file_the_physics_reads() -> None:
+    """The on-disk curve cache must miss after an edit of the kernels' compile options, the
+    mixer's k_m source, the vehicle's data files or any physics module."""
+    from pathlib import Path
+
+    import maup_mj
+    from maup_mj.physics_bound import physics_sources
+
+    sources = physics_sources()
+    package = Path(maup_mj.__file__).parent
+    names = {path.name for path in sources}
+    assert {"numba_cache.py", "propulsion.py", "bemt_step.py", "cascade.py", "governor.py"} <= names
+    assert set((package / "data").glob("*.json")) <= set(sources)
+    assert all(path.is_file() for path in sources)
