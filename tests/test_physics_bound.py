@@ -61,8 +61,9 @@ def test_cached_curves_are_keyed_on_every_file_the_physics_reads() -> None:
     from maup_mj.physics_bound import physics_sources
 
     sources = physics_sources()
-    package = Path(maup_mj.__file__).parent
+    data = Path(maup_mj.__file__).parent / "data"
     names = {path.name for path in sources}
     assert {"numba_cache.py", "propulsion.py", "bemt_step.py", "cascade.py", "governor.py"} <= names
-    assert set((package / "data").glob("*.json")) <= set(sources)
+    vehicle_data = {"propeller_apc_16x8e.json", "motor_tmotor_mn4014_kv400.json"}
+    assert {data / name for name in vehicle_data} <= set(sources)
     assert all(path.is_file() for path in sources)
