@@ -578,15 +578,15 @@ class MujocoBackend(PicklableBackend):
         (the failure the slot meets first, see :func:`~maup_mj.mujoco_divergence.first_failure`).
         """
         chunks = self._fused_chunks
-        pool = None
-        if self.threads > 1 and len(chunks) > 1 and end > begin:
-            if self._thread_pool is None:
-                self._thread_pool = ThreadPoolExecutor(
-                    min(self.threads, len(chunks)), thread_name_prefix="maup-mj-physics"
-                )
-            pool = self._thread_pool
+        threads = min(self.threads, len(chunks)) if end > begin else 1
+        if threads > 1 and self._thread_pool is None:
+            # The calling thread steps chunks too: the pool holds the other threads.
+            self._thread_pool = ThreadPoolExecutor(
+                threads - 1, thread_name_prefix="maup-mj-physics"
+            )
+        workers = (self._thread_pool, threads) if threads > 1 else (None, 1)
         constants = (self._mj_step_address, self.bemt, self.timestep_s)
-        codes = run_segment(chunks, constants, (begin, end, finish), timing, pool)
+        codes = run_segment(chunks, constants, (begin, end, finish), timing, workers)
         failure = first_failure(chunks, codes)
         if failure is not None:
             step, index, reason = failure

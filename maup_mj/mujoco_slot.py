@@ -1,7 +1,8 @@
 """One slot of :class:`~maup_mj.mujoco_backend.MujocoBackend`: stepping and bookkeeping.
 
 * :func:`run_segment` runs the compiled slot loop (:func:`maup_mj.compiled.fused_slot_kernel`)
-  over every physics chunk for a range of physics steps, in worker threads when given a pool;
+  over every physics chunk for a range of physics steps, on several threads when given a pool
+  (:mod:`maup_mj.segment_schedule`);
 * :class:`SlotAccounts` holds the loop's per-drone accumulators and turns them into energies;
 * :func:`waypoint_outcome` and :func:`slot_result` assemble the :class:`~maup_mj.backend.SlotResult`
   with the diagnostics of :data:`EXTRA_KEYS`.
@@ -23,6 +24,7 @@ from maup_mj.mujoco_chunks import FusedChunk
 from maup_mj.numba_cache import compile_notice
 from maup_mj.params import PHYSICS
 from maup_mj.rotor_power import RotorPowerBuffers
+from maup_mj.segment_schedule import piece_bounds, pieces_for, run_pieces
 
 EXTRA_KEYS: tuple[str, ...] = (
     "energy_induced_j",
@@ -92,30 +94,36 @@ def run_segment(
     kernel_constants: tuple[int, bool, float],
     steps: tuple[int, int, bool],
     timing: tuple,
-    pool: ThreadPoolExecutor | None,
+    workers: tuple[ThreadPoolExecutor | None, int] = (None, 1),
 ) -> list[int]:
     """Run physics steps [begin, end) of the slot loop in every chunk; their status codes.
 
     MuJoCo's stage timer is off meanwhile (:func:`~maup_mj.mj_step_call.profiling_timer_off`).
+    With several threads and more chunks than threads, each chunk's range is cut into
+    pieces that the threads share (:func:`~maup_mj.segment_schedule.pieces_for`); the
+    results are the same however they are shared.
 
     Args:
         chunks: The chunks' kernel arguments.
         kernel_constants: (address of MuJoCo's ``mj_step``, bemt rotor?, physics timestep [s]).
         steps: (begin, end, finish): the step range and whether the slot ends here.
         timing: The clock and air arguments of the kernel.
-        pool: Worker threads that step the chunks in parallel, or None for one after another.
+        workers: (pool, threads): the calling thread and ``threads - 1`` threads of the pool
+            step the chunks in parallel; (None, 1): one after another.
     """
     mj_step_address, bemt, timestep_s = kernel_constants
     begin, end, finish = steps
+    pool, threads = workers
 
-    def run(chunk: FusedChunk) -> int:
+    def run(chunk_index: int, piece_begin: int, piece_end: int, piece_finish: bool) -> int:
+        chunk = chunks[chunk_index]
         return kernels.fused_slot_kernel(
             mj_step_address,
             chunk.model_address,
             chunk.data_address,
-            begin,
-            end,
-            finish,
+            piece_begin,
+            piece_end,
+            piece_finish,
             *timing,
             chunk.index,
             chunk.mj_arrays,
@@ -130,10 +138,10 @@ def run_segment(
             chunk.status,
         )
 
+    parallel = pool is not None and threads > 1
+    bounds = piece_bounds(begin, end, pieces_for(len(chunks), threads if parallel else 1))
     with profiling_timer_off(), compile_notice(kernels.fused_slot_kernel, "the MuJoCo slot loop"):
-        if pool is not None:
-            return list(pool.map(run, chunks))
-        return [run(chunk) for chunk in chunks]
+        return run_pieces(run, len(chunks), bounds, finish, pool if parallel else None, threads)
 
 
 @dataclass(frozen=True)

@@ -60,6 +60,29 @@ def test_physics_target_measures_every_figure(capsys: pytest.CaptureFixture[str]
     assert "MJCF as written" in printed and "all cores at 3 x 1" in printed
     assert "(--overlap-updates)" in printed and "mj_step a no-op" in printed
     assert "while learning" in printed and "updates/s" in printed
+    # The independent figure exists exactly where the worlds divide among several threads
+    # (2 worlds over 2 threads, 3 worlds over 3).
+    independent = row["threads"] > 1 and 2 % row["threads"] == 0
+    assert ("independent_steps_per_s" in row) == independent
+    split = scaling["threads"] > 1 and 3 % scaling["threads"] == 0
+    assert ("independent_steps_per_s" in scaling) == split
+    if independent:
+        assert row["independent_steps_per_s"] > 0.0 and row["parallel_efficiency"] > 0.0
+        assert "independent single-thread backends" in printed
+
+
+def test_independent_backends_share_the_worlds_out_evenly() -> None:
+    from maup_mj.bench.physics import independent_backends, independent_rate
+
+    config = MAUPConfig().with_scenario(n_uavs=1)
+    assert independent_backends(config, 3, 2) == [] and independent_backends(config, 4, 1) == []
+    backends = independent_backends(config, 4, 2)
+    try:
+        assert [(b.n_worlds, b.threads) for b in backends] == [(2, 1), (2, 1)]
+        assert independent_rate(backends, 0.0) > 0.0
+    finally:
+        for backend in backends:
+            backend.close()
 
 
 def test_the_loop_alone_holds_the_drones_still_and_mujoco_is_given_back() -> None:
@@ -189,7 +212,7 @@ def test_bench_command_passes_seconds_and_target_options(
 
 
 def test_training_figure_refuses_a_run_that_never_learned() -> None:
-    from maup_mj.bench.physics import bench_training
+    from maup_mj.bench.training import bench_training
 
     with pytest.raises(RuntimeError, match="no update"):
         bench_training(1, worlds=1, slots=2, batch_size=1000)

@@ -55,6 +55,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from maup_mj.bench.training import bench_training, print_training
 from maup_mj.params import MAUPConfig
 
 PHYSICS_CONFIGS: tuple[tuple[int, int], ...] = ((1, 1), (1, 2), (1, 8), (32, 2))
@@ -206,6 +207,36 @@ def _loop_rate(backend: Any, rng: np.random.Generator, seconds: float) -> float:
     return rate
 
 
+def independent_backends(config: MAUPConfig, n_worlds: int, threads: int) -> list[Any]:
+    """``threads`` single-thread backends with ``n_worlds / threads`` worlds each, reset
+    inside the area; none when one thread is available or the worlds do not split evenly.
+
+    Flown side by side (:func:`independent_rate`) they measure what the machine gives
+    ``threads`` runs that share nothing (no slot barrier, no common arrays, each its own
+    Python between slots): the bound against which the all-core stack's scaling is read.
+    """
+    # deferred: imports numba
+    from maup_mj.mujoco_backend import MujocoBackend
+
+    if threads < 2 or n_worlds % threads:
+        return []
+    backends = [MujocoBackend(config, n_worlds // threads, threads=1) for _ in range(threads)]
+    for seed, backend in enumerate(backends):
+        reset_inside(backend, np.random.default_rng(seed))
+    return backends
+
+
+def independent_rate(backends: list[Any], seconds: float) -> float:
+    """Drone-steps/s of ``backends`` flying random hops at the same time, one thread each
+    (the sum of their rates; each measures for ``seconds`` [s], or one slot with 0)."""
+    rngs = [np.random.default_rng(seed) for seed in range(len(backends))]
+    with ThreadPoolExecutor(len(backends)) as pool:
+        rates = pool.map(
+            lambda k: _stack_rate(backends[k], rngs[k], seconds)[0], range(len(backends))
+        )
+        return float(sum(rates))
+
+
 def _layouts(config: MAUPConfig, n_worlds: int) -> dict[str, Any]:
     """The default backend ("") and, when it has several models (chunks of worlds, or one
     world split over the threads), the same worlds in one model ("_one_model")."""
@@ -262,16 +293,23 @@ def _measure_config(n_worlds: int, n_uavs: int, seconds: float) -> dict[str, Any
     config = MAUPConfig().with_scenario(n_uavs=n_uavs)
     layouts = _layouts(config, n_worlds)
     with_motors = _with_motors(layouts[""])
+    independent = independent_backends(config, n_worlds, layouts[""].threads)
     try:
-        return _measure_layouts(layouts, with_motors, n_worlds, n_uavs, seconds)
+        return _measure_layouts(layouts, with_motors, independent, (n_worlds, n_uavs), seconds)
     finally:
-        for backend in (*layouts.values(), *([with_motors] if with_motors else [])):
+        extra = [with_motors] if with_motors else []
+        for backend in (*layouts.values(), *extra, *independent):
             backend.close()
 
 
 def _measure_layouts(
-    layouts: dict[str, Any], with_motors: Any | None, n_worlds: int, n_uavs: int, seconds: float
+    layouts: dict[str, Any],
+    with_motors: Any | None,
+    independent: list[Any],
+    shape: tuple[int, int],
+    seconds: float,
 ) -> dict[str, Any]:
+    n_worlds, n_uavs = shape
     rng = np.random.default_rng(0)
     backend = layouts[""]
     for candidate in layouts.values():
@@ -284,28 +322,20 @@ def _measure_layouts(
     # figures hold; each figure keeps its best round.
     for _ in range(_ROUNDS):
         backend.threads = 1
-        bare = _bare_rate(backend, per_round)
-        stack, _ = _stack_rate(backend, rng, per_round)
-        best["single_bare"] = max(best.get("single_bare", 0.0), bare)
-        best["single_stack"] = max(best.get("single_stack", 0.0), stack)
-        best["single_loop"] = max(best.get("single_loop", 0.0), _loop_rate(backend, rng, per_round))
+        _keep_best(best, "single_bare", _bare_rate(backend, per_round))
+        _keep_best(best, "single_stack", _stack_rate(backend, rng, per_round)[0])
+        _keep_best(best, "single_loop", _loop_rate(backend, rng, per_round))
         backend.threads = cores
         for suffix, candidate in layouts.items():
-            bare = _bare_rate(candidate, per_round)
-            stack, sim_per_wall = _stack_rate(candidate, rng, per_round)
-            if bare > best.get("bare" + suffix, 0.0):
-                best["bare" + suffix] = bare
+            _keep_best(best, "bare" + suffix, _bare_rate(candidate, per_round))
             if not suffix:
-                state = _bare_rate(candidate, per_round, from_state=True, flight_options=True)
-                best["bare_state"] = max(best.get("bare_state", 0.0), state)
-                same = _bare_rate(candidate, per_round, flight_options=True)
-                best["bare_flight"] = max(best.get("bare_flight", 0.0), same)
-                if with_motors is not None:
-                    motors = _bare_rate(with_motors, per_round)
-                    best["bare_with_motors"] = max(best.get("bare_with_motors", 0.0), motors)
+                _measure_bare_variants(candidate, with_motors, per_round, best)
+            stack, sim_per_wall = _stack_rate(candidate, rng, per_round)
             if stack > best.get("stack" + suffix, 0.0):
                 best["stack" + suffix] = stack
                 best["factor" + suffix] = sim_per_wall
+        if independent:
+            _keep_best(best, "independent", independent_rate(independent, per_round))
     entry: dict[str, Any] = {
         "worlds": n_worlds,
         "drones_per_world": n_uavs,
@@ -330,8 +360,28 @@ def _measure_layouts(
     if with_motors is not None:
         entry["bare_with_motors_steps_per_s"] = best["bare_with_motors"]
         entry["ratio_with_motors"] = best["stack"] / best["bare_with_motors"]
+    if independent:
+        entry["independent_steps_per_s"] = best["independent"]
+        entry["parallel_efficiency"] = best["stack"] / best["independent"]
     entry.update(_layout_entries(layouts, best))
     return entry
+
+
+def _keep_best(best: dict[str, float], key: str, value: float) -> None:
+    """Keep the larger of ``value`` and ``best[key]`` (0 when absent) in ``best[key]``."""
+    best[key] = max(best.get(key, 0.0), value)
+
+
+def _measure_bare_variants(
+    backend: Any, with_motors: Any | None, seconds: float, best: dict[str, float]
+) -> None:
+    """One round of the bare figures beside plain ``bare``: from the stack's state, with
+    the flight options, and on the MJCF as written (bemt rotor only)."""
+    state = _bare_rate(backend, seconds, from_state=True, flight_options=True)
+    _keep_best(best, "bare_state", state)
+    _keep_best(best, "bare_flight", _bare_rate(backend, seconds, flight_options=True))
+    if with_motors is not None:
+        _keep_best(best, "bare_with_motors", _bare_rate(with_motors, seconds))
 
 
 def _with_motors(backend: Any) -> Any | None:
@@ -383,7 +433,7 @@ def bench_physics(
         configs: (worlds, drones per world) to measure (default :data:`PHYSICS_CONFIGS`).
         scaling: (worlds, drones per world) of the all-core scaling figure
             (:func:`bench_scaling`).
-        training: Keyword arguments of :func:`bench_training` for the two training figures
+        training: Keyword arguments of :func:`~maup_mj.bench.training.bench_training` for the two training figures
             (default: its defaults).
     """
     if not seconds > 0:
@@ -399,7 +449,9 @@ def bench_physics(
 
 def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 3) -> dict[str, Any]:
     """The stack on one thread and on all of them, alternating, at ``n_worlds`` x ``n_uavs``
-    (default :data:`SCALING_CONFIG`); each figure is the best of ``rounds`` rounds of one
+    (default :data:`SCALING_CONFIG`), and, where the worlds split evenly over the threads,
+    the same worlds as independent single-thread backends side by side
+    (:func:`independent_backends`); each figure is the best of ``rounds`` rounds of one
     slot, after one unmeasured slot on all of them (it starts the worker threads)."""
     # deferred: imports numba
     from maup_mj.mujoco_backend import MujocoBackend
@@ -409,16 +461,21 @@ def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 3) -> dict[str, Any]
     rng = np.random.default_rng(0)
     reset_inside(backend, rng)
     cores = backend.threads
-    best = {1: 0.0, cores: 0.0}
+    independent = independent_backends(config, n_worlds, cores)
+    best = {1: 0.0, cores: 0.0, "independent": 0.0}
     try:
         _stack_rate(backend, rng, 0.0)
         for _ in range(rounds):
-            for threads in best:
+            for threads in (1, cores):
                 backend.threads = threads
                 best[threads] = max(best[threads], _stack_rate(backend, rng, 0.0)[0])
+            if independent:
+                alone = independent_rate(independent, 0.0)
+                best["independent"] = max(best["independent"], alone)
     finally:
-        backend.close()
-    return {
+        for run in (backend, *independent):
+            run.close()
+    entry = {
         "worlds": n_worlds,
         "drones_per_world": n_uavs,
         "physics_models": backend.n_physics_models,
@@ -427,106 +484,11 @@ def bench_scaling(n_worlds: int, n_uavs: int, rounds: int = 3) -> dict[str, Any]
         "stack_steps_per_s": best[cores],
         "all_core_speedup": best[cores] / best[1],
     }
-
-
-def bench_training(
-    learning_rounds: int = 2,
-    *,
-    worlds: int = 8,
-    slots: int | None = None,
-    batch_size: int | None = None,
-    overlap_updates: bool = False,
-) -> dict[str, Any]:
-    """Rate of MAUP training on the MuJoCo backend while it learns, learner updates included.
-
-    A ``maup-mj train --backend mujoco`` run (M = 2, 128 neurons, one update per environment
-    step, the default physics threads) into a temporary folder: one warm-up round (``worlds``
-    episodes of uniform random actions and no updates, what every run starts with), then
-    ``learning_rounds`` rounds that act with the policy and learn. The figures are of the
-    learning rounds alone, from the round wall times, environment steps and update times
-    the run writes to ``train.csv``: they leave out the start-up, the warm-up, the final
-    evaluation and the checkpoint writes, none of which grows with the length of a run. A
-    round lasts until the last UAV of its worlds leaves the area or reaches slot T, and each
-    of its environment steps flies all ``worlds`` worlds, so its env slots are
-    ``worlds x steps``; ``episodes_per_hour`` converts them at T slots per episode, the
-    length of a trained policy's episodes (early in training UAVs leave the area sooner and
-    rounds are shorter). ``update_share`` is the part of the wall time spent sampling
-    minibatches and updating (with ``overlap_updates`` in the learner's thread, beside the
-    physics), and ``learner_updates_per_s`` the update rate of that time alone.
-
-    Args:
-        learning_rounds: Rounds that learn and are measured, >= 1.
-        worlds: Parallel worlds B (episodes per round).
-        slots: Slots per episode T (None: the scenario's 200).
-        batch_size: Minibatch of the updates (None: the trainer's 256); the warm-up must
-            leave at least this many transitions in the replay buffer.
-        overlap_updates: ``--overlap-updates`` (the learner's updates beside the physics).
-
-    Raises:
-        ValueError: If ``learning_rounds`` < 1.
-        RuntimeError: If the learning rounds made no update (the warm-up left fewer
-            transitions than a minibatch).
-    """
-    import csv
-    import tempfile
-
-    # deferred: imports torch
-    from maup_mj.train.trainer import Args, train
-
-    if learning_rounds < 1:
-        raise ValueError(f"learning_rounds must be >= 1, got {learning_rounds!r}")
-    n_slots = slots if slots is not None else MAUPConfig().scenario.n_slots
-    batch = {} if batch_size is None else {"batch_size": batch_size}
-    with tempfile.TemporaryDirectory() as folder:
-        args = Args(
-            out=f"{folder}/run",
-            backend="mujoco",
-            worlds=worlds,
-            slots=n_slots,
-            episodes=worlds * (1 + learning_rounds),
-            warmup_episodes=worlds,
-            updates_per_step=1,
-            eval_every=10**9,
-            eval_episodes=1,
-            checkpoint_every=10**9,
-            progress=False,
-            tensorboard=False,
-            overlap_updates=overlap_updates,
-            **batch,
-        )
-        train(args)
-        with open(f"{folder}/run/train.csv", newline="") as log:
-            rounds = list(csv.DictReader(log))
-    figures = _learning_figures(rounds, worlds, n_slots)
-    if figures["updates"] == 0:
-        raise RuntimeError(
-            f"the learning rounds made no update: the warm-up left fewer transitions than a "
-            f"minibatch of {args.batch_size} (more worlds or slots, or a smaller batch_size)"
-        )
-    return {"overlap_updates": overlap_updates, **figures}
-
-
-def _learning_figures(rounds: list[dict[str, str]], worlds: int, n_slots: int) -> dict[str, Any]:
-    """The training figures of the rounds after the first (warm-up) one, from train.csv rows."""
-    warmup, learning = rounds[0], rounds[1:]
-    wall = float(learning[-1]["wall_s"]) - float(warmup["wall_s"])
-    updates = int(learning[-1]["updates"]) - int(warmup["updates"])
-    steps = sum(int(row["steps"]) for row in learning)
-    update_s = sum(float(row["update_s"]) for row in learning)
-    env_slots_per_s = worlds * steps / wall
-    return {
-        "episodes": len(learning) * worlds,
-        "worlds": worlds,
-        "slots_per_episode": n_slots,
-        "wall_s": wall,
-        "steps": steps,
-        "updates": updates,
-        "updates_per_s": updates / wall,
-        "update_share": update_s / wall,
-        "learner_updates_per_s": updates / update_s if update_s > 0.0 else 0.0,
-        "env_slots_per_s": env_slots_per_s,
-        "episodes_per_hour": env_slots_per_s * 3600.0 / n_slots,
-    }
+    if independent:
+        entry["independent_steps_per_s"] = best["independent"]
+        entry["independent_speedup"] = best["independent"] / best[1]
+        entry["parallel_efficiency"] = best[cores] / best["independent"]
+    return entry
 
 
 def print_physics(figures: dict[str, Any]) -> None:
@@ -569,6 +531,8 @@ def print_physics(figures: dict[str, Any]) -> None:
                 f"{'':>12} {row['ratio_with_motors']:>7.1%}   (bare on the MJCF as written: "
                 "motors, sensors, geoms, sites, cameras; full pipeline)"
             )
+        if "independent_steps_per_s" in row:
+            print(f"{'':>6} {'':>6} {'':>6} {'':>12} " + _independent_line(row))
         if "bare_one_model_steps_per_s" in row:
             bare, stack = row["bare_one_model_steps_per_s"], row["stack_one_model_steps_per_s"]
             print(
@@ -584,22 +548,19 @@ def print_physics(figures: dict[str, Any]) -> None:
             f"{scaling['single_thread_stack_steps_per_s']:,.0f} on one: "
             f"{scaling['all_core_speedup']:.2f}x"
         )
+        if "independent_steps_per_s" in scaling:
+            print(_independent_line(scaling))
     for key in ("training", "training_overlapped"):
         if key in figures:
             print_training(figures[key])
 
 
-def print_training(training: dict[str, Any]) -> None:
-    """Print the training entry of :func:`bench_physics`."""
-    overlapped = " (--overlap-updates)" if training.get("overlap_updates") else ""
-    print(
-        f"training on MuJoCo{overlapped}, while learning: {training['episodes']} episodes "
-        f"({training['worlds']} worlds) in {training['wall_s']:.1f} s: "
-        f"{training['env_slots_per_s']:.1f} env slots/s, "
-        f"{training['episodes_per_hour']:.0f} episodes/hour of T = "
-        f"{training['slots_per_episode']} slots, "
-        f"{training['updates_per_s']:.1f} updates/s; updates {100 * training['update_share']:.0f} % "
-        f"of the time ({training['learner_updates_per_s']:.0f} updates/s alone)"
+def _independent_line(row: dict[str, Any]) -> str:
+    """The independent-backends figure of a configuration or the scaling entry."""
+    return (
+        f"{row['independent_steps_per_s']:>12,.0f}   ({row['threads']} independent "
+        f"single-thread backends side by side, what the machine gives runs that share "
+        f"nothing; the stack reaches {row['parallel_efficiency']:.1%} of it)"
     )
 
 
