@@ -24,12 +24,14 @@ from concurrent.futures import ThreadPoolExecutor
 PIECES = 3
 """Pieces per chunk and segment when the chunks outnumber the threads: half the segment,
 then a quarter, then the last quarter. Each piece is one more kernel call (about 20 us of
-argument conversion, holding the GIL); at 32 x 2 (8 chunks, 2 threads) 3 pieces measured
-best of 1-4 (``maup-mj bench physics``, docs/scaling.md (a))."""
+argument conversion, holding the GIL, against about 6 ms for a chunk of 8 drones' slot).
+At 32 x 2 (8 chunks, 2 threads) 3 and 4 pieces measured alike, and both a little faster
+than whole chunks (docs/scaling.md (a)); 3 makes fewer calls."""
 
 CHUNKS_PER_THREAD_FOR_PIECES = 32
-"""Above this many chunks per thread, whole chunks already end a segment within 1/32 of it
-of each other, and the pieces' extra kernel calls would cost about as much as they save."""
+"""Above this many chunks per thread, pieces are not used. A judgment, not a measurement:
+whole chunks then end a segment within 1/32 of it of each other at worst, and the pieces'
+two extra calls per chunk cost about 0.7 % of its time."""
 
 PieceRunner = Callable[[int, int, int, bool], int]
 """``run(chunk, begin, end, finish) -> status code`` of one piece (0: it went well)."""

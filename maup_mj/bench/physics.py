@@ -168,10 +168,23 @@ def _timed_calls(
 
 def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple[float, float]:
     """Drone-steps/s and simulated s per wall s of fly_slot flying random hops."""
+    slots, elapsed = _fly_random_hops(backend, rng, seconds)
+    rate = slots * _drone_steps_per_slot(backend) / elapsed
+    return rate, slots * backend.config.scenario.slot_s / elapsed
+
+
+def _drone_steps_per_slot(backend: Any) -> int:
+    """Drones x physics steps of one slot of ``backend``."""
+    steps = backend.physics_steps_per_control * backend.control_steps_per_slot
+    return steps * backend.n_worlds * backend.n_uavs
+
+
+def _fly_random_hops(backend: Any, rng: np.random.Generator, seconds: float) -> tuple[int, float]:
+    """Fly slots of random hops of up to d_max until ``seconds`` [s] have passed (at least
+    one slot); the slots flown and the wall time they took [s]."""
     scenario = backend.config.scenario
     shape = (backend.n_worlds, backend.n_uavs)
     active = np.ones(shape, dtype=bool)
-    steps = backend.physics_steps_per_control * backend.control_steps_per_slot
     slots = 0
     started = time.perf_counter()
     while True:
@@ -183,8 +196,7 @@ def _stack_rate(backend: Any, rng: np.random.Generator, seconds: float) -> tuple
         slots += 1
         elapsed = time.perf_counter() - started
         if elapsed >= seconds:
-            rate = slots * steps * backend.n_worlds * backend.n_uavs / elapsed
-            return rate, slots * scenario.slot_s / elapsed
+            return slots, elapsed
 
 
 def _loop_rate(backend: Any, rng: np.random.Generator, seconds: float) -> float:
@@ -227,14 +239,20 @@ def independent_backends(config: MAUPConfig, n_worlds: int, threads: int) -> lis
 
 
 def independent_rate(backends: list[Any], seconds: float) -> float:
-    """Drone-steps/s of ``backends`` flying random hops at the same time, one thread each
-    (the sum of their rates; each measures for ``seconds`` [s], or one slot with 0)."""
+    """Drone-steps/s of ``backends`` flying random hops at the same time, one thread each:
+    all the drone-steps they took over the wall time from the first start to the last end
+    (each flies for ``seconds`` [s], or one slot with 0)."""
     rngs = [np.random.default_rng(seed) for seed in range(len(backends))]
+    started = time.perf_counter()
     with ThreadPoolExecutor(len(backends)) as pool:
-        rates = pool.map(
-            lambda k: _stack_rate(backends[k], rngs[k], seconds)[0], range(len(backends))
+        flown = list(
+            pool.map(
+                lambda k: _fly_random_hops(backends[k], rngs[k], seconds)[0], range(len(backends))
+            )
         )
-        return float(sum(rates))
+    elapsed = time.perf_counter() - started
+    work = sum(slots * _drone_steps_per_slot(b) for slots, b in zip(flown, backends, strict=True))
+    return work / elapsed
 
 
 def _layouts(config: MAUPConfig, n_worlds: int) -> dict[str, Any]:
