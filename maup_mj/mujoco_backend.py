@@ -237,7 +237,7 @@ class MujocoBackend(PicklableBackend):
         vehicle = self.swarm.vehicle
         self.vehicle = vehicle
         power = self.config.power
-        self.drag_coefficient_kgpm = 0.5 * power.air_density_kgpm3 * power.flat_plate_area_m2
+        self.drag_coefficient_kgpm = self.config.fuselage_drag_coefficient_kgpm(self.rotor_model)
         self.power_model = RotorPowerModel.from_params(
             power,
             hover_thrust_n=vehicle.hover_thrust_n,

@@ -462,3 +462,15 @@ class MAUPConfig:
                 f"unknown scenario field(s) {unknown}; expected some of {sorted(valid)}"
             )
         return replace(self, scenario=replace(self.scenario, **changes))
+
+    def fuselage_drag_coefficient_kgpm(self, rotor_model: str) -> float:
+        """0.5 rho S_FP of the simulated drone's fuselage drag F = -c |v| v [kg/m].
+
+        The momentum rotor models fly eq. 4's vehicle, so their drag is the power set's (eq.
+        4's parasite term is this drag's power). The blade-element vehicle ("bemt") is one
+        airframe whatever power set the energy model is given: its drag is Table I's
+        S_FP = d0 s A (:data:`PAPER_POWER`). The ``fitted`` set's d0 is a parameter of eq. 4's
+        fit to that vehicle's flights, not a drag; flying with it would change the vehicle.
+        """
+        source = PAPER_POWER if rotor_model == "bemt" else self.power
+        return 0.5 * source.air_density_kgpm3 * source.flat_plate_area_m2

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -715,3 +716,22 @@ def test_bad_slot_arguments() -> None:
         backend.fly_slot(start[..., :2], np.ones((1, 2)))
     with pytest.raises(ValueError, match="observer_period_s was given"):
         backend.fly_slot(start[..., :2], _all(backend), observer_period_s=0.04)
+
+
+@pytest.mark.parametrize("rotor_model", ["bemt", "momentum-constant-speed"])
+def test_the_fuselage_drag_is_the_airframe_s_with_bemt_and_the_power_set_s_with_momentum(
+    rotor_model: str,
+) -> None:
+    """The bemt vehicle is one airframe: a power set with another d0 (as the fitted set has)
+    changes the energy model, not the drag the drone flies with; the momentum models fly
+    eq. 4's vehicle, whose parasite power is that drag's."""
+    other = replace(PAPER_POWER, name="other-d0", fuselage_drag_ratio=1.32)
+    backend = MujocoBackend(replace(MAUPConfig(), power=other), 1, rotor_model=rotor_model)
+    try:
+        drag_set = PAPER_POWER if rotor_model == "bemt" else other
+        expected = 0.5 * drag_set.air_density_kgpm3 * drag_set.flat_plate_area_m2
+        assert backend.drag_coefficient_kgpm == pytest.approx(expected, rel=1e-15)
+        mass = backend.vehicle.mass_kg
+        assert backend.controller.params.drag_per_mass == backend.drag_coefficient_kgpm / mass
+    finally:
+        backend.close()
