@@ -138,7 +138,7 @@ class _SharedPieces:
             try:
                 if k:
                     self.done[chunk][k - 1].wait()
-                if not self.codes[chunk]:
+                if not self.codes[chunk] and not self.failed.is_set():
                     last = k == self.n_pieces - 1
                     begin, end = self.bounds[k], self.bounds[k + 1]
                     self.codes[chunk] = self.run(chunk, begin, end, self.finish and last)

@@ -119,3 +119,22 @@ def test_pieces_only_where_chunks_outnumber_threads(
     n_chunks: int, threads: int, expected: int
 ) -> None:
     assert pieces_for(n_chunks, threads) == expected
+
+
+def test_no_piece_starts_after_another_raised() -> None:
+    """Chunk 0's first piece raises while the other thread waits to run chunk 0's second."""
+    started: list[tuple[int, int]] = []
+    raised = threading.Event()
+
+    def run(chunk: int, begin: int, end: int, finish: bool) -> int:
+        started.append((chunk, begin))
+        if (chunk, begin) == (0, 0):
+            time.sleep(0.05)  # the other thread takes chunk 1, then waits on chunk 0
+            raised.set()
+            raise RuntimeError("piece failed")
+        return 0
+
+    with ThreadPoolExecutor(1) as pool, pytest.raises(RuntimeError, match="piece failed"):
+        run_pieces(run, 2, piece_bounds(0, 2000, 3), True, pool, 2)
+    assert raised.is_set()
+    assert (0, 1000) not in started  # chunk 0's later pieces never ran
