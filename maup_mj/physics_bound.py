@@ -76,8 +76,9 @@ class SlotEnergyCurve:
 
 def physics_sources() -> list[Path]:
     """The files whose content a measured slot-energy curve depends on: the physics, controller
-    and backend modules (with :mod:`maup_mj.numba_cache`, the kernels' compile options, and
-    :mod:`maup_mj.propulsion`, the mixer's k_m) and the packaged data (propeller, motor)."""
+    and backend modules (with :mod:`maup_mj.numba_cache`, the kernels' compile options,
+    :mod:`maup_mj.propulsion`, the mixer's k_m, and :mod:`maup_mj.params`, the bemt airframe's
+    drag and the physics constants) and the packaged data (propeller, motor)."""
     # deferred: imports mujoco, numba (only the source files of these modules are hashed)
     from maup_mj import (
         bemt,
@@ -94,6 +95,7 @@ def physics_sources() -> list[Path]:
         mujoco_pickling,
         mujoco_slot,
         numba_cache,
+        params,
         propeller,
         propulsion,
         rotor_power,
@@ -105,6 +107,7 @@ def physics_sources() -> list[Path]:
         *(bemt, bemt_step, compiled, fused_state, motor, mujoco_backend, rotor_power),
         *(cascade, cascade_data, governor),
         *(induced_velocity, momentum_rotor, numba_cache, propeller, propulsion, rotor_table),
+        params,  # the bemt airframe's drag and the PHYSICS constants
         *(mujoco_arguments, mujoco_chunks, mujoco_divergence, mujoco_pickling, mujoco_slot),
     )
     data = sorted((Path(bemt.__file__).parent / "data").glob("*.json"))

@@ -54,7 +54,8 @@ def test_physics_oracle_flies_its_bound(mode: str) -> None:
 
 def test_cached_curves_are_keyed_on_every_file_the_physics_reads() -> None:
     """The on-disk curve cache must miss after an edit of the kernels' compile options, the
-    mixer's k_m source, the vehicle's data files or any physics module."""
+    mixer's k_m source, the airframe drag and physics constants (params.py), the vehicle's
+    data files or any physics module."""
     from pathlib import Path
 
     import maup_mj
@@ -63,7 +64,8 @@ def test_cached_curves_are_keyed_on_every_file_the_physics_reads() -> None:
     sources = physics_sources()
     data = Path(maup_mj.__file__).parent / "data"
     names = {path.name for path in sources}
-    assert {"numba_cache.py", "propulsion.py", "bemt_step.py", "cascade.py", "governor.py"} <= names
+    expected = {"numba_cache.py", "propulsion.py", "params.py", "bemt_step.py", "cascade.py"}
+    assert expected | {"governor.py"} <= names
     vehicle_data = {"propeller_apc_16x8e.json", "motor_tmotor_mn4014_kv400.json"}
     assert {data / name for name in vehicle_data} <= set(sources)
     assert all(path.is_file() for path in sources)
