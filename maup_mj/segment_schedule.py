@@ -25,8 +25,8 @@ PIECES = 3
 """Pieces per chunk and segment when the chunks outnumber the threads: half the segment,
 then a quarter, then the last quarter. Each piece is one more kernel call (about 20 us of
 argument conversion, holding the GIL, against about 6 ms for a chunk of 8 drones' slot).
-At 32 x 2 (8 chunks, 2 threads) 3 and 4 pieces measured alike, and both a little faster
-than whole chunks (docs/scaling.md (a)); 3 makes fewer calls."""
+At 32 x 2 (8 chunks, 2 threads) 3 and 4 pieces measured alike, 1-2 % faster than whole
+chunks, within the noise (docs/scaling.md (a)); 3 makes fewer calls."""
 
 CHUNKS_PER_THREAD_FOR_PIECES = 32
 """Above this many chunks per thread, pieces are not used. A judgment, not a measurement:
@@ -56,12 +56,11 @@ def piece_bounds(begin: int, end: int, pieces: int) -> list[int]:
     """
     if pieces < 1:
         raise ValueError(f"pieces must be at least 1, got {pieces}")
-    length = end - begin
     bounds = [begin]
-    remaining = length
+    remaining = end - begin
     for _ in range(pieces - 1):
-        size = remaining // 2
-        if size < 1 or remaining - size < 1:
+        size = remaining // 2  # the rest, remaining - size >= size, is never empty
+        if size < 1:
             break
         bounds.append(bounds[-1] + size)
         remaining -= size
